@@ -1,0 +1,28 @@
+"""The five control laws behind one interface, and a registry by name."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from ..model import PmaModel
+from .base import ANTI_WINDUP, Controller, LoopConfig
+from .epsmc import Epsmc, EpsmcGains
+
+#: Every law by the name used in parameters, configs and the benchmark.
+REGISTRY: dict[str, type[Controller]] = {cls.name: cls for cls in (Epsmc,)}
+
+__all__ = ["ANTI_WINDUP", "Controller", "LoopConfig", "Epsmc", "EpsmcGains", "REGISTRY", "make"]
+
+
+def make(
+    name: str,
+    gains: Optional[object] = None,
+    loop: Optional[LoopConfig] = None,
+    model: Optional[PmaModel] = None,
+) -> Controller:
+    """Build the law called ``name`` (default gains unless given)."""
+    try:
+        cls = REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; choose from {sorted(REGISTRY)}") from None
+    return cls(gains if gains is not None else cls.Gains(), loop, model)

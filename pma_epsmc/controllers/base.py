@@ -1,0 +1,183 @@
+"""The one small interface every control law implements.
+
+``update(t, y, ref) -> pressure command``: sample time [s] from an injected
+clock, measured position [m], reference (x, x', x''); the result is a gauge
+pressure command [Pa] already inside the valve range.  ``reset`` gives a
+bumpless start from the measured state and the command currently applied.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar, Generic, Optional, TypeVar
+
+from ..estimators import VelocityEstimator
+from ..model import PmaModel
+from ..reference import RefSample
+from ..spec import param, validate
+
+G = TypeVar("G")
+
+#: Anti-windup strategies a law may offer for its integral terms.
+ANTI_WINDUP = ("none", "conditional", "back_calculation")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """What every law shares: output range, velocity estimator, bumpless transfer."""
+
+    p_min: float = param(5.0e3, 0.0, 1.0e6, "lowest pressure command (valve minimum)", "Pa")
+    p_max: float = param(5.0e5, 0.0, 1.0e6, "highest pressure command (valve maximum)", "Pa")
+    velocity_bandwidth_hz: float = param(
+        25.0, 0.1, 400.0, "bandwidth of the velocity observer on the position samples", "Hz"
+    )
+    bumpless_tau: float = param(
+        0.5, 1e-3, 60.0, "time constant over which a start or switch offset fades", "s"
+    )
+    nominal_dt: float = param(1.0e-3, 1e-5, 0.1, "nominal control period", "s", read_only=True)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.p_min >= self.p_max:
+            raise ValueError("LoopConfig: p_min must be below p_max")
+
+
+class Controller(ABC, Generic[G]):
+    """Base of the five laws: timing, estimation, saturation and bumpless transfer.
+
+    Subclasses implement :meth:`_law` (one period of the law, returning the
+    unsaturated command) and :meth:`_reset_law`, and declare ``name`` and
+    ``Gains``.  After each update the attributes ``u``, ``u_unsat``,
+    ``error``, ``x_hat``, ``v_hat`` (and, where the law has them, ``proxy``,
+    ``s_p``, ``s_x``) describe the step, for plotting and diagnostics.
+    """
+
+    name: ClassVar[str]
+    Gains: ClassVar[type]
+    uses_model: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        gains: G,
+        loop: Optional[LoopConfig] = None,
+        model: Optional[PmaModel] = None,
+    ) -> None:
+        if self.uses_model and model is None:
+            raise ValueError(f"{self.name} needs a PmaModel")
+        self.loop = loop or LoopConfig()
+        self.model = model
+        self.gains = self._checked(gains)
+        self.estimator = VelocityEstimator(self.loop.velocity_bandwidth_hz, self.loop.nominal_dt)
+        self._t: Optional[float] = None
+        self._bump = 0.0
+        self._match: Optional[float] = None
+        self.u = self.loop.p_min
+        self.u_unsat = self.u
+        self.saturated = False
+        self.error = 0.0
+        self.x_hat = 0.0
+        self.v_hat = 0.0
+        self.proxy = math.nan
+        self.s_p = math.nan
+        self.s_x = math.nan
+
+    def _checked(self, gains: G) -> G:
+        if not isinstance(gains, self.Gains):
+            raise TypeError(f"{self.name} takes {self.Gains.__name__}, got {type(gains).__name__}")
+        validate(gains)
+        self._check_gains(gains)
+        return gains
+
+    def _check_gains(self, gains: G) -> None:
+        """Cross-field checks beyond the declared ranges (override where needed)."""
+
+    def set_gains(self, gains: G) -> None:
+        """Swap in new gains atomically; invalid gains raise and change nothing."""
+        self.gains = self._checked(gains)
+        self._gains_changed()
+
+    def _gains_changed(self) -> None:
+        """Recompute anything derived from the gains (override where needed)."""
+
+    def reset(self, t: float, y: float, u: Optional[float] = None) -> None:
+        """Start bumplessly at time ``t`` from position ``y`` and applied command ``u``.
+
+        The law's states start at the measured position; its first output is
+        offset onto ``u`` and that offset fades with ``bumpless_tau``.
+        """
+        self._t = t
+        self.estimator.reset(y, 0.0)
+        self.x_hat, self.v_hat = y, 0.0
+        self._reset_law(y)
+        applied = self.loop.p_min if u is None else min(max(u, self.loop.p_min), self.loop.p_max)
+        self._bump = 0.0
+        self._match = applied
+        self.u = self.u_unsat = applied
+        self.saturated = False
+
+    @property
+    def started(self) -> bool:
+        """Whether :meth:`reset` has been called."""
+        return self._t is not None
+
+    def update(
+        self, t: float, y: float, ref: RefSample, v_meas: Optional[float] = None
+    ) -> float:
+        """Run one period on the sample ``y`` taken at ``t``; return the command [Pa].
+
+        ``v_meas`` is a measured velocity where the rig has one; otherwise the
+        velocity comes from the observer on the position samples.
+        """
+        if self._t is None:
+            self.reset(t, y)
+        dt = t - self._t
+        if not dt > 0.0:
+            return self.u
+        self._t = t
+        x_hat, v_hat = self.estimator.update(y)
+        if v_meas is not None:
+            v_hat = v_meas
+        self.x_hat, self.v_hat = x_hat, v_hat
+        self.error = ref.x - y
+        raw = self._law(dt, y, x_hat, v_hat, ref)
+        if self._match is not None:
+            # First period after a reset: offset the law onto the applied command.
+            if math.isfinite(raw):
+                self._bump = self._match - raw
+            self._match = None
+        if self._bump != 0.0:
+            raw += self._bump
+            self._bump *= math.exp(-dt / self.loop.bumpless_tau)
+            if abs(self._bump) < 1.0:
+                self._bump = 0.0
+        self.u_unsat = raw
+        lo, hi = self.loop.p_min, self.loop.p_max
+        u = lo if raw < lo else hi if raw > hi else raw
+        if u != u:  # NaN from a broken law must never reach the valve
+            u = lo
+        self.saturated = u != raw
+        self.u = u
+        return u
+
+    @abstractmethod
+    def _law(self, dt: float, y: float, x_hat: float, v_hat: float, ref: RefSample) -> float:
+        """One period of the law: the unsaturated command [Pa]."""
+
+    @abstractmethod
+    def _reset_law(self, y: float) -> None:
+        """Reset the law's own states to rest at position ``y``."""
+
+    def state(self) -> dict[str, Any]:
+        """The quantities published on ``~/state``."""
+        return dict(
+            proxy=self.proxy,
+            s_p=self.s_p,
+            s_x=self.s_x,
+            error=self.error,
+            u_unsat=self.u_unsat,
+            u=self.u,
+            x_hat=self.x_hat,
+            v_hat=self.v_hat,
+        )

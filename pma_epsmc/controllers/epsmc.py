@@ -1,0 +1,122 @@
+"""Extended proxy-based sliding mode control (EPSMC), the paper's eq. 10-12.
+
+The proxy is a virtual mass ``m_p`` pulled onto the reference by a sliding
+mode force ``Gamma sgn(s_p)`` and coupled to the muscle by ``Kp (p - x)``;
+the muscle is driven by the model-based coupling law of eq. 11.
+
+Discrete time: the proxy dynamics (eq. 12) are stepped by backward Euler with
+the set-valued ``sgn`` solved exactly (projection form, Acary & Brogliato
+2010; Kikuuwe et al. 2010): once on the manifold, the proxy stays there with
+a sliding force of magnitude below ``Gamma`` instead of chattering.  The
+explicit ``sgn`` of a naive forward-Euler step is kept as ``sgn_mode:
+explicit`` so the difference can be shown.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..reference import RefSample
+from ..spec import param
+from .base import ANTI_WINDUP, Controller
+
+
+@dataclass(frozen=True)
+class EpsmcGains:
+    """Gains of eq. 10-12, with the discrete-time and safety choices."""
+
+    H: float = param(30.0, 0.0, 1e4, "sliding manifold proportional weight, eq. 10", "1/s")
+    I: float = param(100.0, 0.0, 1e6, "sliding manifold integral weight, eq. 10", "1/s^2")
+    Kp: float = param(300.0, 0.0, 1e7, "proxy-muscle coupling stiffness, eq. 11-12", "1/s^2")
+    Gamma: float = param(0.05, 0.0, 1e6, "sliding mode force bound on the proxy, eq. 12", "N")
+    m_p: float = param(0.01, 1e-6, 1e3, "proxy mass, eq. 12", "kg")
+    b_min: float = param(
+        1e-9, 1e-15, 1.0, "smallest |b| used to divide in eq. 11 (guard)", "m/s^2/Pa"
+    )
+    sgn_mode: str = param(
+        "implicit", choices=("implicit", "explicit"),
+        description="proxy sgn realised set-valued (implicit) or as plain sign (explicit)",
+    )
+    anti_windup: str = param(
+        "conditional", choices=ANTI_WINDUP,
+        description="how the integrals of eq. 10 behave while the command saturates",
+    )
+
+
+class Epsmc(Controller[EpsmcGains]):
+    """EPSMC on the identified model; see the module docstring."""
+
+    name = "epsmc"
+    Gains = EpsmcGains
+    uses_model = True
+
+    def _reset_law(self, y: float) -> None:
+        self.p = y  # proxy position
+        self.pv = 0.0  # proxy velocity
+        self.ep_int = 0.0  # int (xd - p) dt
+        self.ex_int = 0.0  # int (xd - x) dt
+        self.proxy = y
+        self.inflating = True
+        self.sigma = 0.0
+
+    def _law(self, dt: float, y: float, x_hat: float, v: float, ref: RefSample) -> float:
+        g = self.gains
+        h, i_gain, kp, gamma, mp = g.H, g.I, g.Kp, g.Gamma, g.m_p
+        xd, vd, ad = ref
+        x = y
+        # Anti-windup: hold the integrals while the last command was saturated.
+        hold = self.saturated and g.anti_windup != "none"
+        p0, pv0 = self.p, self.pv
+        ep_int = self.ep_int
+        c = 1.0 + h * dt + (0.0 if hold else i_gain * dt * dt)
+        # eq. 10, s_p at k+1 as a linear function of the new proxy velocity:
+        # s_p = a_lin - c * pv,  with p = p0 + dt pv, E_p = ep_int + dt (xd - p).
+        e0 = xd - p0
+        a_lin = vd + h * e0 + i_gain * (ep_int + (0.0 if hold else dt * e0))
+        # eq. 12 by backward Euler: pv (m_p/dt + Kp dt + m_p H + m_p I dt) = r + Gamma sgn(s_p)
+        d_coef = mp / dt + kp * dt + mp * h + (0.0 if hold else mp * i_gain * dt)
+        r = mp * pv0 / dt - kp * (p0 - x) + mp * ad + mp * h * vd + mp * i_gain * e0
+        if g.sgn_mode == "implicit":
+            s_free = a_lin - c * r / d_coef  # s_p with zero sliding force
+            reach = c * gamma / d_coef  # how far Gamma can move s_p in one step
+            if s_free > reach:
+                sigma = 1.0
+            elif s_free < -reach:
+                sigma = -1.0
+            else:
+                sigma = s_free / reach if reach > 0.0 else 0.0  # on the manifold: s_p = 0
+        else:
+            s_prev = self.s_p if self.s_p == self.s_p else 0.0
+            sigma = 1.0 if s_prev > 0.0 else -1.0 if s_prev < 0.0 else 0.0
+        pv = (r + gamma * sigma) / d_coef
+        p = p0 + dt * pv
+        self.p, self.pv, self.proxy, self.sigma = p, pv, p, sigma
+        if not hold:
+            self.ep_int = ep_int + dt * (xd - p)
+            self.ex_int += dt * (xd - x)
+        self.s_p = vd - pv + h * (xd - p) + i_gain * self.ep_int  # eq. 10
+        self.s_x = vd - v + h * (xd - x) + i_gain * self.ex_int  # eq. 10
+        # eq. 9: damping branch from the sign of the velocity, held at rest.
+        if v > 0.0:
+            self.inflating = True
+        elif v < 0.0:
+            self.inflating = False
+        m = self.model
+        f = m.f(x, v, self.inflating)  # eq. 7
+        b = m.b(x, v, self.inflating)  # eq. 8
+        if -g.b_min < b < g.b_min:
+            b = g.b_min if b >= 0.0 else -g.b_min
+        # eq. 11: the coupling applied to the muscle.
+        return (kp * (p - x) - f + ad + h * (vd - v) + i_gain * (xd - x)) / b
+
+    def lyapunov(self) -> float:
+        """V of eq. 13-19 at the current state (uses the estimated velocity)."""
+        g = self.gains
+        dpx = self.p - self.x_hat
+        int_px = self.ex_int - self.ep_int  # int (p - x) = int (xd - x) - int (xd - p)
+        return (
+            0.5 * g.m_p * self.s_p ** 2
+            + 0.5 * self.s_x ** 2
+            + 0.5 * g.Kp * dpx ** 2
+            + 0.5 * g.Kp * g.I * int_px ** 2
+        )

@@ -1,0 +1,143 @@
+"""Declared parameters: the one source of truth for default, range and description.
+
+Every tunable value of the package (gains, limits, plant and rig constants) is a
+field of a frozen dataclass declared with :func:`param`.  The same declaration
+validates values in the pure core (:func:`validate`), builds ROS parameter
+descriptors in the nodes, and generates the parameter tables of the docs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Iterator, Mapping, Optional, Sequence, Type, TypeVar
+
+T = TypeVar("T")
+
+_KEY = "pma_epsmc"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """What is declared about one parameter."""
+
+    name: str
+    default: Any
+    type: type
+    lo: float = -math.inf
+    hi: float = math.inf
+    description: str = ""
+    unit: str = ""
+    choices: Optional[tuple[str, ...]] = None
+    read_only: bool = False
+
+    def check(self, value: Any) -> Optional[str]:
+        """Return why ``value`` is not acceptable, or None if it is."""
+        if self.type is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"{self.name}: expected a number, got {value!r}"
+            if not math.isfinite(value):
+                return f"{self.name}: {value!r} is not finite"
+            if not self.lo <= value <= self.hi:
+                return f"{self.name}: {value!r} outside [{self.lo}, {self.hi}]"
+        elif self.type is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                return f"{self.name}: expected an integer, got {value!r}"
+            if not self.lo <= value <= self.hi:
+                return f"{self.name}: {value!r} outside [{self.lo}, {self.hi}]"
+        elif self.type is bool:
+            if not isinstance(value, bool):
+                return f"{self.name}: expected true/false, got {value!r}"
+        elif self.type is str:
+            if not isinstance(value, str):
+                return f"{self.name}: expected a string, got {value!r}"
+            if self.choices is not None and value not in self.choices:
+                return f"{self.name}: {value!r} not one of {list(self.choices)}"
+        return None
+
+
+def param(
+    default: Any,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    description: str = "",
+    unit: str = "",
+    choices: Optional[Sequence[str]] = None,
+    read_only: bool = False,
+) -> Any:
+    """Declare a dataclass field as a parameter with its range and description."""
+    meta = {
+        _KEY: dict(
+            lo=lo,
+            hi=hi,
+            description=description,
+            unit=unit,
+            choices=tuple(choices) if choices is not None else None,
+            read_only=read_only,
+        )
+    }
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def specs(cls_or_obj: Any) -> Iterator[ParamSpec]:
+    """Yield the :class:`ParamSpec` of every declared field, in order."""
+    cls = cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj)
+    for f in dataclasses.fields(cls):
+        meta = f.metadata.get(_KEY)
+        if meta is None:
+            continue
+        yield ParamSpec(name=f.name, default=f.default, type=type(f.default), **meta)
+
+
+def validate(obj: Any) -> None:
+    """Raise ValueError naming every field of ``obj`` outside its declaration."""
+    problems = [p for s in specs(obj) if (p := s.check(getattr(obj, s.name)))]
+    if problems:
+        raise ValueError(f"invalid {type(obj).__name__}: " + "; ".join(problems))
+
+
+def _coerce(spec: ParamSpec, value: Any) -> Any:
+    """Accept an integer where a float is declared (YAML writes 1 for 1.0)."""
+    if spec.type is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def from_mapping(cls: Type[T], values: Mapping[str, Any], base: Optional[T] = None) -> T:
+    """Build a validated ``cls`` from ``values`` over ``base`` (or the defaults).
+
+    Unknown keys are an error: a misspelt gain must not be silently ignored.
+    """
+    declared = {s.name: s for s in specs(cls)}
+    unknown = sorted(set(values) - set(declared))
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} parameter(s): {', '.join(unknown)}")
+    start = base if base is not None else cls()
+    obj = dataclasses.replace(
+        start, **{k: _coerce(declared[k], v) for k, v in values.items()}
+    )
+    validate(obj)
+    return obj
+
+
+def to_mapping(obj: Any) -> dict[str, Any]:
+    """Return the declared fields of ``obj`` as a plain dict."""
+    return {s.name: getattr(obj, s.name) for s in specs(obj)}
+
+
+def markdown_table(cls: type, prefix: str = "") -> str:
+    """Render the declarations of ``cls`` as a Markdown table for the docs."""
+    rows = ["| parameter | default | range | unit | description |", "|---|---|---|---|---|"]
+    for s in specs(cls):
+        if s.choices:
+            rng = ", ".join(s.choices)
+        elif s.type in (float, int):
+            rng = f"[{s.lo:g}, {s.hi:g}]"
+        else:
+            rng = ""
+        ro = " (read-only)" if s.read_only else ""
+        rows.append(
+            f"| `{prefix}{s.name}` | `{s.default!r}` | {rng} | {s.unit} | {s.description}{ro} |"
+        )
+    return "\n".join(rows)
