@@ -7,11 +7,20 @@ from typing import Optional
 from ..model import PmaModel
 from .base import ANTI_WINDUP, Controller, LoopConfig
 from .epsmc import Epsmc, EpsmcGains
+from .fuzzy import Fuzzy, FuzzyGains
+from .pid import Pid, PidGains
+from .psmc import Psmc, PsmcGains
+from .smc import Smc, SmcGains
 
 #: Every law by the name used in parameters, configs and the benchmark.
-REGISTRY: dict[str, type[Controller]] = {cls.name: cls for cls in (Epsmc,)}
+REGISTRY: dict[str, type[Controller]] = {
+    cls.name: cls for cls in (Epsmc, Smc, Psmc, Pid, Fuzzy)
+}
 
-__all__ = ["ANTI_WINDUP", "Controller", "LoopConfig", "Epsmc", "EpsmcGains", "REGISTRY", "make"]
+__all__ = [
+    "ANTI_WINDUP", "Controller", "LoopConfig", "Epsmc", "EpsmcGains", "Smc", "SmcGains",
+    "Psmc", "PsmcGains", "Pid", "PidGains", "Fuzzy", "FuzzyGains", "REGISTRY", "make",
+]
 
 
 def make(

@@ -49,8 +49,8 @@ class Controller(ABC, Generic[G]):
 
     Subclasses implement :meth:`_law` (one period of the law, returning the
     unsaturated command) and :meth:`_reset_law`, and declare ``name`` and
-    ``Gains``.  After each update the attributes ``u``, ``u_unsat``,
-    ``error``, ``x_hat``, ``v_hat`` (and, where the law has them, ``proxy``,
+    ``Gains``.  After each update the attributes ``u``, ``u_unsat``, ``saturated``,
+    ``y``, ``error``, ``x_hat``, ``v_hat`` (and, where the law has them, ``proxy``,
     ``s_p``, ``s_x``) describe the step, for plotting and diagnostics.
     """
 
@@ -77,6 +77,7 @@ class Controller(ABC, Generic[G]):
         self.u_unsat = self.u
         self.saturated = False
         self.error = 0.0
+        self.y = 0.0
         self.x_hat = 0.0
         self.v_hat = 0.0
         self.proxy = math.nan
@@ -105,16 +106,17 @@ class Controller(ABC, Generic[G]):
         """Start bumplessly at time ``t`` from position ``y`` and applied command ``u``.
 
         The law's states start at the measured position; its first output is
-        offset onto ``u`` and that offset fades with ``bumpless_tau``.
+        offset onto ``u`` and that offset fades with ``bumpless_tau``.  With
+        ``u=None`` (nothing applied yet) the law starts unmodified.
         """
         self._t = t
         self.estimator.reset(y, 0.0)
-        self.x_hat, self.v_hat = y, 0.0
+        self.y, self.x_hat, self.v_hat = y, y, 0.0
         self._reset_law(y)
-        applied = self.loop.p_min if u is None else min(max(u, self.loop.p_min), self.loop.p_max)
+        lo, hi = self.loop.p_min, self.loop.p_max
         self._bump = 0.0
-        self._match = applied
-        self.u = self.u_unsat = applied
+        self._match = None if u is None else min(max(u, lo), hi)
+        self.u = self.u_unsat = lo if self._match is None else self._match
         self.saturated = False
 
     @property
@@ -130,6 +132,8 @@ class Controller(ABC, Generic[G]):
         ``v_meas`` is a measured velocity where the rig has one; otherwise the
         velocity comes from the observer on the position samples.
         """
+        if not math.isfinite(y):
+            return self.u  # a broken sample must not poison the observer's state
         if self._t is None:
             self.reset(t, y)
         dt = t - self._t
@@ -140,6 +144,7 @@ class Controller(ABC, Generic[G]):
         if v_meas is not None:
             v_hat = v_meas
         self.x_hat, self.v_hat = x_hat, v_hat
+        self.y = y
         self.error = ref.x - y
         raw = self._law(dt, y, x_hat, v_hat, ref)
         if self._match is not None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from ..reference import RefSample
 from ..spec import param
-from .base import ANTI_WINDUP, Controller
+from .base import Controller
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,9 @@ class EpsmcGains:
         description="proxy sgn realised set-valued (implicit) or as plain sign (explicit)",
     )
     anti_windup: str = param(
-        "conditional", choices=ANTI_WINDUP,
-        description="how the integrals of eq. 10 behave while the command saturates",
+        "conditional", choices=("none", "conditional"),
+        description="hold the integrals of eq. 10 while the command or the proxy's"
+        " sliding force saturates (conditional), or never (none)",
     )
 
 
@@ -64,9 +65,14 @@ class Epsmc(Controller[EpsmcGains]):
         h, i_gain, kp, gamma, mp = g.H, g.I, g.Kp, g.Gamma, g.m_p
         xd, vd, ad = ref
         x = y
-        # Anti-windup: hold the integrals while the last command was saturated.
-        hold = self.saturated and g.anti_windup != "none"
         p0, pv0 = self.p, self.pv
+        # Anti-windup: hold the integrals while the last command was saturated, or
+        # while the coupling overpowered the proxy's sliding force (|sigma| = 1)
+        # and integrating would push further the same way: a held joint must not
+        # wind up the proxy's manifold (eq. 10) and jump when released.
+        hold = g.anti_windup == "conditional" and (
+            self.saturated or (self.sigma * (xd - p0) > 0.0 and abs(self.sigma) >= 1.0)
+        )
         ep_int = self.ep_int
         c = 1.0 + h * dt + (0.0 if hold else i_gain * dt * dt)
         # eq. 10, s_p at k+1 as a linear function of the new proxy velocity:
@@ -110,9 +116,9 @@ class Epsmc(Controller[EpsmcGains]):
         return (kp * (p - x) - f + ad + h * (vd - v) + i_gain * (xd - x)) / b
 
     def lyapunov(self) -> float:
-        """V of eq. 13-19 at the current state (uses the estimated velocity)."""
+        """V of eq. 13-19 after the last update (s_x uses the velocity the law used)."""
         g = self.gains
-        dpx = self.p - self.x_hat
+        dpx = self.p - self.y
         int_px = self.ex_int - self.ep_int  # int (p - x) = int (xd - x) - int (xd - p)
         return (
             0.5 * g.m_p * self.s_p ** 2

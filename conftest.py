@@ -1,0 +1,1 @@
+"""Test configuration: the tests run against the checkout (installed or not)."""

@@ -1,0 +1,40 @@
+"""The shipped configuration: identified model, tuned gains, nominal rig.
+
+All three are ROS parameter files under ``config/`` so the nodes load them
+with ``--params-file`` as they are; the pure core reads them through here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+from .controllers import REGISTRY
+from .model import PmaModel
+from .paramfile import load_param_file, require_share_file, section, write_param_file
+from .spec import from_mapping, to_mapping
+
+MODEL_FILE = "config/model_identified.yaml"
+GAINS_FILE = "config/gains_tuned.yaml"
+RIG_FILE = "config/rig_nominal.yaml"
+#: The node whose parameters the gains file sets.
+CONTROLLER_NODE = "controller"
+
+PathLike = Union[str, Path]
+
+
+def load_model(path: Optional[PathLike] = None) -> PmaModel:
+    """The controllers' model: ``path``, or the shipped identified model."""
+    return PmaModel.load(path or require_share_file(MODEL_FILE))
+
+
+def load_gains(path: Optional[PathLike] = None) -> dict[str, Any]:
+    """Gains of every registered law from a gains file (defaults where it is silent)."""
+    values = load_param_file(path or require_share_file(GAINS_FILE), CONTROLLER_NODE)
+    return {name: from_mapping(cls.Gains, section(values, name)) for name, cls in REGISTRY.items()}
+
+
+def save_gains(path: PathLike, gains: Mapping[str, Any], header: str = "") -> None:
+    """Write ``{law: gains}`` as the controller node's parameter file."""
+    params = {name: to_mapping(g) for name, g in gains.items()}
+    write_param_file(path, f"/**/{CONTROLLER_NODE}", params, header)

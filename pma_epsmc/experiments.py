@@ -1,0 +1,106 @@
+"""The experiments of the paper (and those it did not run), shared by bench and tune.
+
+Each experiment is a closed-loop run on a freshly reset simulated rig; the
+metrics are computed on the rig's true position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .closedloop import Event, Trace, run
+from .controllers import REGISTRY, LoopConfig, make
+from .metrics import chattering_index, max_error, mean_abs_error
+from .model import PmaModel
+from .reference import Reference, Sinusoid
+from .rig import RigParams, SimRig
+from .spec import param, validate
+
+#: The paper's reference, eq. 24.
+PAPER_REFERENCE = Sinusoid()
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """The joint held still by an external force, then released."""
+
+    t_hold: float = param(5.0, 0.0, 1e3, "when the joint is grabbed", "s")
+    hold_duration: float = param(2.0, 0.0, 60.0, "how long it is held", "s")
+    window: float = param(2.0, 0.1, 60.0, "how long after release overshoot is sought", "s")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def t_release(self) -> float:
+        """When the joint is let go."""
+        return self.t_hold + self.hold_duration
+
+    def event(self) -> Event:
+        """The per-period event that holds the rig between grab and release."""
+        t0, t1 = self.t_hold, self.t_release
+
+        def hold(t: float, rig: SimRig) -> None:
+            rig.hold = t0 <= t < t1
+
+        return hold
+
+
+def track(
+    name: str,
+    gains: object,
+    model: PmaModel,
+    rig_params: RigParams,
+    duration: float,
+    reference: Reference = PAPER_REFERENCE,
+    event: Optional[Event] = None,
+    loop: Optional[LoopConfig] = None,
+) -> Trace:
+    """Run law ``name`` from rest on a fresh rig; return the trace."""
+    loop = loop or LoopConfig(nominal_dt=rig_params.dt)
+    law = make(name, gains, loop, model if REGISTRY[name].uses_model else None)
+    rig = SimRig(rig_params)
+    rig.reset()
+    return run(law, rig, reference, duration, event)
+
+
+def tracking_metrics(trace: Trace, t_steady: float) -> dict[str, float]:
+    """MaxERROR, InteERROR (eq. 25) and chattering over ``t >= t_steady`` and the whole run."""
+    steady = trace.window(t_steady)
+    if steady.t.size < 2:
+        raise ValueError("run too short for its steady window")
+    finite = bool(np.all(np.isfinite(trace.x)))
+    return dict(
+        max_error_m=max_error(steady.xd, steady.x) if finite else float("inf"),
+        mean_abs_error_m=mean_abs_error(steady.xd, steady.x) if finite else float("inf"),
+        chattering_index=chattering_index(steady.u, trace.dt),
+        max_error_whole_m=max_error(trace.xd, trace.x) if finite else float("inf"),
+        mean_abs_error_whole_m=mean_abs_error(trace.xd, trace.x) if finite else float("inf"),
+        saturated_fraction=float(np.mean(steady.u != steady.u_unsat)),
+    )
+
+
+def recovery_metrics(trace: Trace, recovery: Recovery) -> dict[str, float]:
+    """Overshoot past the reference and peak speed after the release.
+
+    Overshoot is how far the joint passes the reference on the far side of
+    the error it had at release (0 if it never crosses).
+    """
+    after = trace.window(recovery.t_release, recovery.t_release + recovery.window)
+    e0 = after.xd[0] - after.x[0]
+    side = 1.0 if e0 >= 0.0 else -1.0
+    overshoot = max(0.0, float(np.max(side * (after.x - after.xd))))
+    return dict(
+        overshoot_m=overshoot,
+        peak_speed_m_s=float(np.max(np.abs(after.v))),
+        error_at_release_m=float(abs(e0)),
+    )
+
+
+def steady_start(reference: Reference = PAPER_REFERENCE) -> float:
+    """Start of the steady window: one period of a periodic reference, else 1 s."""
+    freq = getattr(reference, "frequency", None)
+    return 1.0 / freq if freq else 1.0

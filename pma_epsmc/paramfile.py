@@ -1,0 +1,108 @@
+"""ROS parameter files and shipped config files, without rclpy.
+
+The pure core (benchmark, tuning, identification) and the nodes read the same
+files through these functions, so a file means the same thing everywhere.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+import yaml
+
+PACKAGE = "pma_epsmc"
+
+
+def share_file(relative: str) -> Optional[Path]:
+    """A file shipped with the package (e.g. ``config/model_identified.yaml``), or None.
+
+    Looked up in the source checkout this module runs from (so an editable
+    install sees the working tree), then in the ament index (colcon or apt
+    install), then in the Python prefix's ``share/pma_epsmc`` (pip install).
+    """
+    checkout = Path(__file__).resolve().parents[1]
+    candidates = [checkout] if (checkout / "package.xml").is_file() else []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory(PACKAGE)))
+    except (ImportError, LookupError, OSError):
+        pass  # not on a ROS install, or this package is not in its index
+    candidates.append(Path(sys.prefix) / "share" / PACKAGE)
+    for base in candidates:
+        path = base / relative
+        if path.is_file():
+            return path
+    return None
+
+
+def require_share_file(relative: str) -> Path:
+    """Like :func:`share_file`, but a missing file is a clear error."""
+    path = share_file(relative)
+    if path is None:
+        raise FileNotFoundError(f"shipped file {relative} not found (is {PACKAGE} installed?)")
+    return path
+
+
+def load_param_file(path: Union[str, Path], node_name: str) -> dict[str, Any]:
+    """The nested ``ros__parameters`` of a ROS parameter file that apply to ``node_name``.
+
+    Keys ``/**``, ``/**/NAME``, ``NAME`` and ``/NAME`` match (merged in file
+    order, later keys winning), as rcl applies them to a node without a
+    namespace.  Returns ``{}`` for a file with nothing for the node.
+    """
+    with open(path, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh) or {}
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: not a YAML mapping")
+    matches = {"/**", f"/**/{node_name}", node_name, f"/{node_name}"}
+    merged: dict[str, Any] = {}
+    for key, body in doc.items():
+        if key in matches and isinstance(body, dict):
+            _merge(merged, body.get("ros__parameters") or {})
+    return merged
+
+
+def _merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
+    for key, value in new.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
+
+
+def section(values: Mapping[str, Any], key: str) -> dict[str, Any]:
+    """The flat ``{field: value}`` under ``key`` of a nested mapping (dotted keys allowed).
+
+    ``{"epsmc": {"H": 1.0}}`` and ``{"epsmc.H": 1.0}`` both give ``{"H": 1.0}``
+    for key ``"epsmc"``; nested mappings below it become dotted keys.
+    """
+    out: dict[str, Any] = {}
+    sub = values.get(key)
+    if isinstance(sub, Mapping):
+        out.update(_dotted(sub))
+    dot = key + "."
+    out.update({k[len(dot):]: v for k, v in values.items() if k.startswith(dot)})
+    return out
+
+
+def _dotted(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        if isinstance(v, Mapping):
+            out.update(_dotted(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def write_param_file(
+    path: Union[str, Path], node: str, params: Mapping[str, Any], header: str = ""
+) -> None:
+    """Write ``params`` as a loadable ROS parameter file for ``node`` (floats as floats)."""
+    doc = {node: {"ros__parameters": dict(params)}}
+    text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    text += yaml.safe_dump(doc, sort_keys=False)
+    Path(path).write_text(text, encoding="utf-8")

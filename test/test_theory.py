@@ -1,0 +1,117 @@
+"""Theorems 1 and 2 of the paper, checked along simulated trajectories of the code's law.
+
+The plant is the exact model ``x'' = f + b u + d`` (the controller's own
+PmaModel), the law gets the exact position and velocity, and the command never
+saturates, as the theorems assume.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pma_epsmc.controllers import Epsmc, EpsmcGains, LoopConfig
+from pma_epsmc.model import PmaModel
+from pma_epsmc.reference import Sinusoid
+
+MODEL = PmaModel(M=116.0, K0=3.0e4, K1=-1.0e-2, F0=116.0 * 9.81 - 200.0, F1=2.9e-3,
+                 B0i=4.1e3, B1i=0.0, B0d=4.1e3, B1d=0.0, g=9.81)
+DT = 1e-4
+
+
+def _simulate(gains: EpsmcGains, x0: float, v0: float, phase: float,
+              duration: float, disturbance=None, dt: float = DT):
+    """Return arrays of V and of y*d, one per period, and the commands."""
+    DT = dt  # noqa: N806 - the period of this run
+    law = Epsmc(gains, _loop(dt), MODEL)
+    ref = Sinusoid(amplitude=0.005, frequency=0.5, offset=0.01, phase=phase)
+    x, v = x0, v0
+    law.reset(0.0, x)
+    n = int(duration / DT)
+    vs, yd, us = [], [], []
+    sub = 4
+    h = DT / sub
+
+    def acc(xx: float, vv: float, u: float, d: float) -> float:
+        return MODEL.f(xx, vv, vv >= 0.0) + MODEL.b(xx, vv, vv >= 0.0) * u + d
+
+    for k in range(1, n + 1):
+        t = k * DT
+        u = law.update(t, x, ref(t), v_meas=v)
+        vs.append(law.lyapunov())
+        us.append(u)
+        d = disturbance(t) if disturbance else 0.0
+        yd.append(-law.s_x * d)
+        for _ in range(sub):  # RK4 of the exact model with u held
+            k1x, k1v = v, acc(x, v, u, d)
+            k2x, k2v = v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v, u, d)
+            k3x, k3v = v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v, u, d)
+            k4x, k4v = v + h * k3v, acc(x + h * k3x, v + h * k3v, u, d)
+            x += h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
+            v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return np.array(vs), np.array(yd), np.array(us)
+
+
+def _loop(dt: float) -> LoopConfig:
+    """Output range wide enough that the command never saturates."""
+    return LoopConfig(p_min=0.0, p_max=1.0e6, nominal_dt=dt)
+
+
+def _rise(vs: np.ndarray) -> float:
+    """Largest amount V ever climbs above its lowest earlier value."""
+    return float(np.max(vs - np.minimum.accumulate(vs)))
+
+
+gains_st = st.builds(
+    EpsmcGains,
+    H=st.floats(2.0, 40.0),
+    I=st.floats(0.0, 200.0),
+    Kp=st.floats(10.0, 500.0),
+    Gamma=st.floats(1e-4, 0.1),
+    m_p=st.floats(0.005, 0.5),
+)
+
+
+@settings(max_examples=15, deadline=None)
+@given(gains=gains_st, x0=st.floats(0.0, 0.02), v0=st.floats(-0.02, 0.02),
+       phase=st.floats(0.0, 2 * math.pi))
+def test_theorem1_lyapunov_non_increasing(gains, x0, v0, phase):
+    """With d = 0 and the exact model, V never climbs beyond the discretisation error."""
+    vs, _, us = _simulate(gains, x0, v0, phase, duration=0.5)
+    assert np.all(us > 0.0) and np.all(us < 1.0e6)
+    assert _rise(vs) <= 2e-3 * vs[0] + 1e-12
+
+
+def test_theorem1_residual_rise_is_discretisation_error():
+    """What V climbs at all vanishes as the period shrinks (here faster than linearly)."""
+    gains = EpsmcGains(H=2.0, I=119.0, Kp=10.0, Gamma=0.0625, m_p=0.5)  # lightly damped
+    rises = [_rise(_simulate(gains, 0.0, 0.0, 0.0, 0.5, dt=dt)[0]) for dt in (2e-4, 1e-4, 5e-5)]
+    assert rises[1] < 0.5 * rises[0] and rises[2] < 0.5 * rises[1]
+
+
+def test_theorem1_dissipation_is_real():
+    """The check above is not vacuous: V falls by the dissipated amount, the error vanishes.
+
+    V need not reach zero: with p = x and s_p = 0 the dissipation stops while
+    s_x keeps the constant ``I int(xd - x)`` accumulated during the transient.
+    """
+    vs, _, _ = _simulate(EpsmcGains(H=20.0, I=50.0, Kp=200.0, Gamma=0.05, m_p=0.05),
+                         x0=0.0, v0=0.0, phase=0.0, duration=1.0)
+    assert vs[-1] < 0.7 * vs[0]
+    assert np.diff(vs).min() < -1e-3 * vs[0] * DT / 1.0
+
+
+@settings(max_examples=10, deadline=None)
+@given(gains=gains_st, amp=st.floats(0.01, 0.5), freq=st.floats(0.5, 20.0),
+       x0=st.floats(0.0, 0.02))
+def test_theorem2_passive_from_d_to_minus_sx(gains, amp, freq, x0):
+    """With a bounded disturbance, V(T) - V(0) <= integral of y d, y = -s_x."""
+    vs, yd, _ = _simulate(gains, x0, 0.0, 0.0, duration=0.5,
+                          disturbance=lambda t: amp * math.sin(2 * math.pi * freq * t))
+    supplied = np.cumsum(yd) * DT
+    stored = vs - vs[0]
+    slack = 2e-3 * vs.max() + 1e-12
+    assert np.all(stored[1:] <= supplied[:-1] + slack)
