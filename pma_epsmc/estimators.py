@@ -1,8 +1,9 @@
 """State estimators: position is all the sensor gives, so velocity is estimated.
 
 Both estimators are discrete observers of an integrator chain driven by the
-sampled position, with all poles placed at ``exp(-2 pi bandwidth dt)`` (a
-critically damped response, no overshoot on steps).
+sampled position, with all poles placed at ``exp(-2 pi bandwidth dt)``: a
+repeated real pole, so no ringing, though a step still overshoots because the
+observer tracks ramps without error.
 """
 
 from __future__ import annotations

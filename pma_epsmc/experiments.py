@@ -49,6 +49,26 @@ class Recovery:
         return hold
 
 
+@dataclass(frozen=True)
+class Push:
+    """A constant external force on the joint from ``t_on`` on (a patient resisting)."""
+
+    force: float = param(-10.0, -1e3, 1e3, "force, positive toward contraction", "N")
+    t_on: float = param(6.0, 0.0, 1e3, "when the force starts", "s")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def event(self) -> Event:
+        """The per-period event that applies the force."""
+        force, t_on = self.force, self.t_on
+
+        def push(t: float, rig: SimRig) -> None:
+            rig.external_force = force if t >= t_on else 0.0
+
+        return push
+
+
 def track(
     name: str,
     gains: object,

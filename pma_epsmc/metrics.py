@@ -61,11 +61,11 @@ def lowpass_zero_phase(u: np.ndarray, dt: float, cutoff_hz: float = 5.0) -> np.n
     u = np.asarray(u, float)
     if u.size < 2:
         return u.copy()
+    b, a = _butter2(cutoff_hz, dt)
     pad = min(u.size - 1, int(3.0 / (cutoff_hz * dt)))
     ext = np.concatenate(
         [2.0 * u[0] - u[pad:0:-1], u, 2.0 * u[-1] - u[-2:-pad - 2:-1]]
     )
-    b, a = _butter2(cutoff_hz, dt)
     y = _biquad(ext, b, a)
     y = _biquad(y[::-1], b, a)[::-1]
     return y[pad:pad + u.size]

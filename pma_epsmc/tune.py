@@ -9,10 +9,13 @@ tuning differs from the benchmark's, so the benchmark is not tuned to itself.
 Optimiser: a Latin-hypercube design over log-gains, then bounded Nelder-Mead
 from the best point until the budget is spent.  Cost of one evaluation (two
 runs): steady-window ``InteERROR + w_max MaxERROR + w_chatter (chattering
-index - 1)`` of a tracking run, plus ``w_overshoot`` times the overshoot beyond
+index - 1)`` of a tracking run on which a patient starts resisting with a
+constant force halfway through the steady window (robustness to a disturbance,
+on the nominal plant), plus ``w_overshoot`` times the overshoot beyond
 ``overshoot_limit`` after a hold-and-release run: a person is attached, so
 resuming safely is a constraint of the job, as stiff for every law.  The
-tuning hold is shorter and earlier than the benchmark's.
+tuning hold is shorter and earlier than the benchmark's, and the benchmark's
+loads are masses, not this force.
 """
 
 from __future__ import annotations
@@ -29,7 +32,14 @@ import numpy as np
 
 from .config import GAINS_FILE, load_gains, load_model, save_gains
 from .controllers import REGISTRY
-from .experiments import Recovery, recovery_metrics, steady_start, track, tracking_metrics
+from .experiments import (
+    Push,
+    Recovery,
+    recovery_metrics,
+    steady_start,
+    track,
+    tracking_metrics,
+)
 from .model import PmaModel
 from .rig import RigParams
 from .spec import param, validate
@@ -65,6 +75,10 @@ class TuneSettings:
     overshoot_limit: float = param(
         1e-3, 0.0, 0.1, "overshoot after release that the cost tolerates", "m"
     )
+    push_force: float = param(
+        -10.0, -1e3, 1e3, "external force in the tracking run (negative resists)", "N"
+    )
+    push_at: float = param(6.0, 0.0, 600.0, "when the tracking run's force starts", "s")
     hold_at: float = param(3.0, 0.0, 600.0, "when the tuning run's joint is held", "s")
     hold_for: float = param(1.5, 0.0, 60.0, "how long the tuning run's joint is held", "s")
 
@@ -162,6 +176,7 @@ def tune_one(
     rig = dataclasses.replace(rig_params, seed=settings.noise_seed)
     t_steady = steady_start()
     hold = Recovery(t_hold=settings.hold_at, hold_duration=settings.hold_for)
+    push = Push(force=settings.push_force, t_on=settings.push_at)
 
     def gains_at(z: np.ndarray) -> Any:
         values = {k: float(f"{math.exp(v):.6g}") for k, v in zip(fields, z)}
@@ -173,7 +188,7 @@ def tune_one(
             validate(gains)
         except ValueError:
             return 1.0
-        trace = track(name, gains, model, rig, settings.duration)
+        trace = track(name, gains, model, rig, settings.duration, event=push.event())
         held = track(name, gains, model, rig, hold.t_release + hold.window, event=hold.event())
         return cost(tracking_metrics(trace, t_steady), recovery_metrics(held, hold), settings)
 
@@ -226,7 +241,8 @@ def run(args: argparse.Namespace) -> int:
         f"budget {settings.budget} runs of {settings.duration:g} s, span x/{settings.span:g}, "
         f"seed {settings.seed}, noise seed {settings.noise_seed}, nominal rig\n"
         f"cost = InteERROR + {settings.w_max:g} MaxERROR + {settings.w_chatter:g} m x "
-        f"(chattering index - 1), steady window, + {settings.w_overshoot:g} x overshoot beyond "
+        f"(chattering index - 1), steady window, {settings.push_force:g} N push from "
+        f"{settings.push_at:g} s; + {settings.w_overshoot:g} x overshoot beyond "
         f"{settings.overshoot_limit * 1e3:g} mm after a {settings.hold_for:g} s hold at "
         f"{settings.hold_at:g} s\n" + "\n".join(lines)
     )
