@@ -1,10 +1,16 @@
-"""Reference trajectories with exact derivatives (SI units, metres and seconds)."""
+"""Reference trajectories with exact derivatives (SI units, metres and seconds).
+
+Each shape's fields are declared parameters (:func:`pma_epsmc.spec.param`), so
+the reference node exposes exactly these, with these ranges.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol, Sequence
+
+from .spec import param
 
 
 class RefSample(NamedTuple):
@@ -27,10 +33,10 @@ class Reference(Protocol):
 class Sinusoid:
     """``x = A sin(2 pi f t + phase) + offset``; the paper's eq. 24 by default."""
 
-    amplitude: float = 0.01
-    frequency: float = 0.3
-    offset: float = 0.01
-    phase: float = 0.0
+    amplitude: float = param(0.01, 0.0, 0.1, "amplitude", "m")
+    frequency: float = param(0.3, 0.0, 50.0, "frequency", "Hz")
+    offset: float = param(0.01, -0.1, 0.2, "mean position", "m")
+    phase: float = param(0.0, -10.0, 10.0, "phase at t = 0", "rad")
 
     def __call__(self, t: float) -> RefSample:
         """Return the reference and its exact derivatives at ``t``."""
@@ -49,10 +55,10 @@ class Step:
     bounded; ``rise_time = 0`` gives an ideal step with zero derivatives.
     """
 
-    initial: float = 0.0
-    final: float = 0.01
-    t_step: float = 1.0
-    rise_time: float = 0.2
+    initial: float = param(0.0, -0.1, 0.2, "position before the step", "m")
+    final: float = param(0.01, -0.1, 0.2, "position after the step", "m")
+    t_step: float = param(1.0, 0.0, 1e6, "time the step starts", "s")
+    rise_time: float = param(0.2, 0.0, 100.0, "duration of the smooth rise", "s")
 
     def __call__(self, t: float) -> RefSample:
         """Return the reference and its exact derivatives at ``t``."""
@@ -75,10 +81,10 @@ class Step:
 class Ramp:
     """Constant-velocity move from ``initial`` at ``t_start`` until ``final``."""
 
-    initial: float = 0.0
-    final: float = 0.02
-    t_start: float = 1.0
-    velocity: float = 0.005
+    initial: float = param(0.0, -0.1, 0.2, "start position", "m")
+    final: float = param(0.02, -0.1, 0.2, "end position", "m")
+    t_start: float = param(1.0, 0.0, 1e6, "time the ramp starts", "s")
+    velocity: float = param(0.005, 0.0, 10.0, "speed of the ramp", "m/s")
 
     def __call__(self, t: float) -> RefSample:
         """Return the reference and its exact derivatives at ``t``."""
@@ -96,11 +102,11 @@ class Ramp:
 class Chirp:
     """Linear chirp ``A sin(2 pi (f0 t + k t^2 / 2)) + offset``, k = (f1 - f0) / duration."""
 
-    amplitude: float = 0.005
-    f0: float = 0.1
-    f1: float = 2.0
-    duration: float = 20.0
-    offset: float = 0.01
+    amplitude: float = param(0.005, 0.0, 0.1, "amplitude", "m")
+    f0: float = param(0.1, 0.0, 50.0, "start frequency", "Hz")
+    f1: float = param(2.0, 0.0, 50.0, "end frequency", "Hz")
+    duration: float = param(20.0, 1e-3, 1e6, "sweep duration", "s")
+    offset: float = param(0.01, -0.1, 0.2, "mean position", "m")
 
     def __call__(self, t: float) -> RefSample:
         """Return the reference and its exact derivatives at ``t``."""
@@ -120,10 +126,10 @@ class Chirp:
 class MultiSine:
     """Sum of sines ``sum A_i sin(2 pi f_i t + phi_i) + offset``."""
 
-    amplitudes: Sequence[float] = (0.004, 0.003, 0.002)
-    frequencies: Sequence[float] = (0.2, 0.5, 1.1)
-    phases: Sequence[float] = (0.0, 1.0, 2.0)
-    offset: float = 0.01
+    amplitudes: Sequence[float] = param((0.004, 0.003, 0.002), 0.0, 0.1, "amplitudes", "m")
+    frequencies: Sequence[float] = param((0.2, 0.5, 1.1), 0.0, 50.0, "frequencies", "Hz")
+    phases: Sequence[float] = param((0.0, 1.0, 2.0), -10.0, 10.0, "phases", "rad")
+    offset: float = param(0.01, -0.1, 0.2, "mean position", "m")
 
     def __post_init__(self) -> None:
         n = len(self.amplitudes)

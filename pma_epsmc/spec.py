@@ -49,6 +49,14 @@ class ParamSpec:
         elif self.type is bool:
             if not isinstance(value, bool):
                 return f"{self.name}: expected true/false, got {value!r}"
+        elif self.type is tuple:
+            if not isinstance(value, tuple):
+                return f"{self.name}: expected a list of numbers, got {value!r}"
+            for item in value:
+                if isinstance(item, bool) or not isinstance(item, (int, float)):
+                    return f"{self.name}: {item!r} is not a number"
+                if not (math.isfinite(item) and self.lo <= item <= self.hi):
+                    return f"{self.name}: {item!r} outside [{self.lo}, {self.hi}]"
         elif self.type is str:
             if not isinstance(value, str):
                 return f"{self.name}: expected a string, got {value!r}"
@@ -98,9 +106,11 @@ def validate(obj: Any) -> None:
 
 
 def _coerce(spec: ParamSpec, value: Any) -> Any:
-    """Accept an integer where a float is declared (YAML writes 1 for 1.0)."""
+    """Accept an integer where a float is declared (YAML writes 1 for 1.0), a list for a tuple."""
     if spec.type is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if spec.type is tuple and isinstance(value, list):
+        return tuple(value)
     return value
 
 

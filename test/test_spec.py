@@ -193,3 +193,18 @@ def test_markdown_table_unbounded_range():
         x: float = param(0.0)
 
     assert "| [-inf, inf] |" in markdown_table(Open)
+
+
+@dataclass(frozen=True)
+class _Arrays:
+    values: tuple = param((0.1, 0.2), 0.0, 1.0, "a list of fractions")
+
+
+def test_tuple_parameter_accepts_a_yaml_list():
+    assert from_mapping(_Arrays, {"values": [0.5, 1]}).values == (0.5, 1)
+
+
+@pytest.mark.parametrize("bad", [[0.5, 2.0], [0.5, "x"], [float("nan")]])
+def test_tuple_parameter_rejects_items_outside_declaration(bad):
+    with pytest.raises(ValueError, match="values"):
+        from_mapping(_Arrays, {"values": bad})
