@@ -12,9 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Union
 
-import yaml
-
-from .spec import from_mapping, param, to_mapping, validate
+from .paramfile import any_node_parameters, write_param_file
+from .spec import from_mapping, param, specs, to_mapping, validate
 
 #: Key under ``ros__parameters`` that holds the model in a parameter file.
 MODEL_KEY = "model"
@@ -60,22 +59,14 @@ class PmaModel:
     @classmethod
     def load(cls, path: Union[str, Path]) -> "PmaModel":
         """Load a model from a ROS parameter file (any node key) or a plain mapping."""
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-        if not isinstance(doc, dict):
-            raise ValueError(f"{path}: not a YAML mapping")
-        for node in doc.values():
-            if isinstance(node, dict) and "ros__parameters" in node:
-                params = node["ros__parameters"] or {}
-                if MODEL_KEY not in params:
-                    raise ValueError(f"{path}: no '{MODEL_KEY}' under ros__parameters")
-                return cls.from_mapping(params[MODEL_KEY])
-        return cls.from_mapping(doc.get(MODEL_KEY, doc))
+        params = any_node_parameters(path)
+        if MODEL_KEY in params:
+            return cls.from_mapping(params[MODEL_KEY])
+        if set(params) <= {s.name for s in specs(cls)}:
+            return cls.from_mapping(params)  # a plain mapping of the coefficients
+        raise ValueError(f"{path}: no '{MODEL_KEY}' under ros__parameters (nor a plain model)")
 
     def save(self, path: Union[str, Path], node: str = "/**", header: str = "") -> None:
         """Write the model as a loadable ROS parameter file (floats as floats)."""
         values = {k: float(v) for k, v in to_mapping(self).items()}
-        doc = {node: {"ros__parameters": {MODEL_KEY: values}}}
-        text = "".join(f"# {line}\n" for line in header.splitlines())
-        text += yaml.safe_dump(doc, sort_keys=False)
-        Path(path).write_text(text, encoding="utf-8")
+        write_param_file(path, node, {MODEL_KEY: values}, header)

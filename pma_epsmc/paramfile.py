@@ -65,6 +65,22 @@ def load_param_file(path: Union[str, Path], node_name: str) -> dict[str, Any]:
     return merged
 
 
+def any_node_parameters(path: Union[str, Path]) -> dict[str, Any]:
+    """The ``ros__parameters`` of the first node entry, or the whole mapping if none.
+
+    For files that describe one thing (a model, a rig) whatever node they are
+    written for; a plain mapping without the ROS wrapper is accepted too.
+    """
+    with open(path, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh)
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: not a YAML mapping")
+    for body in doc.values():
+        if isinstance(body, dict) and "ros__parameters" in body:
+            return dict(body["ros__parameters"] or {})
+    return doc
+
+
 def _merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
     for key, value in new.items():
         if isinstance(value, dict) and isinstance(into.get(key), dict):

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
 import numpy as np
-import yaml
 
+from .paramfile import any_node_parameters, write_param_file
 from .plant import P_VALID, Plant, PlantParams, equilibrium
 from .spec import from_mapping, param, to_mapping, validate
 
@@ -120,17 +120,11 @@ class RigParams:
     @classmethod
     def load(cls, path: Union[str, Path]) -> "RigParams":
         """Load a ROS parameter file (``NODE: ros__parameters: ...``) or a plain mapping."""
-        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-        if not isinstance(doc, dict):
-            raise ValueError(f"{path}: not a YAML mapping")
-        nodes = [n for n in doc.values() if isinstance(n, dict) and "ros__parameters" in n]
-        return cls.from_mapping((nodes[0]["ros__parameters"] or {}) if nodes else doc)
+        return cls.from_mapping(any_node_parameters(path))
 
     def save(self, path: Union[str, Path], node: str = "/**", header: str = "") -> None:
         """Write a loadable ROS parameter file, with ``header`` as comment lines."""
-        doc = {node: {"ros__parameters": self.to_mapping()}}
-        text = "".join(f"# {line}\n" for line in header.splitlines())
-        Path(path).write_text(text + yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+        write_param_file(path, node, self.to_mapping(), header)
 
 
 class Valve:
