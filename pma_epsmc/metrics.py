@@ -29,7 +29,10 @@ def total_variation(u: np.ndarray) -> float:
     return float(np.sum(np.abs(np.diff(np.asarray(u, float)))))
 
 
-def _butter2(cutoff_hz: float, dt: float) -> tuple[tuple[float, float, float], tuple[float, float]]:
+Biquad = tuple[tuple[float, float, float], tuple[float, float]]
+
+
+def _butter2(cutoff_hz: float, dt: float) -> Biquad:
     """Second-order Butterworth low-pass by the bilinear transform (prewarped)."""
     if not 0.0 < cutoff_hz < 0.5 / dt:
         raise ValueError("cutoff must lie between 0 and the Nyquist frequency")
