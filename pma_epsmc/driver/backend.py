@@ -1,0 +1,85 @@
+"""The one small interface every DAQ backend implements.
+
+A backend moves volts, nothing else: it reads the position sensor's voltage
+and writes the valve's command voltage.  SI conversion, limits and checks are
+the signal chain's (:mod:`.chain`); pacing, watchdogs and ROS are the node's.
+Any failure raises :class:`BackendError`, on which the caller vents and
+reports; :class:`BackendUnavailable` says the backend cannot run on this
+machine at all (library, package or device missing) and why.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Optional
+
+from .chain import Dac
+
+
+class BackendError(RuntimeError):
+    """The device or its link failed; the valve must be treated as uncontrolled."""
+
+
+class BackendUnavailable(BackendError):
+    """The backend cannot be used here: a library, package or device is missing."""
+
+
+class Backend(ABC):
+    """Open, read the position voltage, write the valve voltage, vent, close.
+
+    ``paced`` is True where :meth:`read_position_voltage` blocks until the
+    hardware's next sample (the hardware clock paces the loop); otherwise the
+    caller paces it with a steady-clock timer.  ``dac`` is the valve output's
+    resolution and range, known once open; ``period`` the hardware's sample
+    period [s] where it has one.
+    """
+
+    name: ClassVar[str]
+    paced: ClassVar[bool] = False
+
+    def __init__(self) -> None:
+        self._dac: Optional[Dac] = None
+        self.period: Optional[float] = None
+
+    @property
+    def dac(self) -> Dac:
+        """The valve DAC (raises BackendError before :meth:`open`)."""
+        if self._dac is None:
+            raise BackendError(f"{self.name}: not open")
+        return self._dac
+
+    @abstractmethod
+    def open(self) -> None:
+        """Open the device with the valve vented; raise BackendUnavailable with the reason."""
+
+    def enable(self) -> None:
+        """Enable the valve output (where the device has such a switch)."""
+
+    @abstractmethod
+    def read_position_voltage(self) -> float:
+        """The sensor voltage [V] of one sample."""
+
+    @abstractmethod
+    def write_valve_voltage(self, volts: float) -> None:
+        """Write the valve command voltage [V] (on a DAC code; see :class:`.chain.Dac`)."""
+
+    @abstractmethod
+    def vent(self) -> None:
+        """Vent the valve now (and disable it where the device has a switch)."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Vent and release the device; safe to call twice."""
+
+    def status(self) -> dict[str, Any]:
+        """Counters and facts for the diagnostics (name -> value)."""
+        return {}
+
+    def __enter__(self) -> "Backend":
+        """Open on entering a ``with`` block."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Vent and close on leaving it, whatever happened."""
+        self.close()

@@ -1,0 +1,470 @@
+"""A device emulator: the serial rig's firmware on a pseudo-terminal, driving the simulated rig.
+
+``pma-epsmc emulate`` opens a pseudo-terminal, prints the path of its slave
+side (give it to the driver as ``serial.port``) and runs, in real time, what
+the board's firmware does: one sample per period from the simulated GA-75 on
+a 16-bit ADC, the valve command from a 12-bit DAC into the simulated
+ITV1030, the protocol of ``docs/serial-protocol.md``, and the command timeout
+that vents the valve by itself when the host goes silent.
+
+For tests and benchmarks it injects link and sensor faults (``--fault``) and
+records what reached the valve (``--record``, CSV: monotonic time, event,
+DAC code, pressure command), so that "nothing above p_max was written" and
+"vented within the stated time" are checked on what the valve got.
+
+:class:`Firmware` is the protocol state machine alone (bytes in, bytes out,
+time injected); :class:`Emulator` adds the pseudo-terminal, the real-time loop,
+the faults and the record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+import tty
+from pathlib import Path
+from typing import Callable, NamedTuple, Optional, TextIO, Union
+
+from ..rig import RigParams, SimRig
+from . import protocol as P
+from .backend import BackendError, BackendUnavailable
+from .chain import Dac, ValveScale
+from .serial_backend import SerialBackend, SerialParams
+
+#: The emulated board: a 16-bit ADC and a 12-bit DAC, both over 0-5 V.
+ADC = Dac(0.0, 5.0, 0xFFFF)
+DAC = Dac(0.0, 5.0, 0x0FFF)
+#: The emulated GA-75 mounting: 0.5 V at x = 0, 30 mm per volt (150 mm over 5 V).
+SENSOR_ZERO_V = 0.5
+SENSOR_GAIN = 0.03
+#: Longest command timeout the board accepts from ARM [ms].
+MAX_TIMEOUT_MS = 6500
+#: The DAC code that vents the valve (0 V).
+VENT_CODE = DAC.code(ValveScale().v_lo)
+#: Faults the emulator can inject.
+FAULTS = ("garbage", "crc", "late", "rail_lo", "rail_hi", "unplug")
+#: Record events after which the valve is vented whatever the DAC said before.
+VENTING_EVENTS = ("hello", "vent", "timeout", "stop")
+
+Log = Callable[[float, str, str], None]
+
+
+class Firmware:
+    """The board's protocol and safety logic around a :class:`~pma_epsmc.rig.SimRig`.
+
+    Parameters
+    ----------
+    rig:
+        The simulated rig, stepped once per :meth:`tick`.
+    timeout_ms:
+        Command timeout used when ARM asks for 0 (and the most it grants).
+    log:
+        ``log(now, event, detail)`` for every state change and DAC change.
+    """
+
+    def __init__(self, rig: SimRig, timeout_ms: int = 100, log: Optional[Log] = None) -> None:
+        self.rig = rig
+        self.valve = ValveScale()
+        self.max_timeout_ms = min(timeout_ms, MAX_TIMEOUT_MS)
+        self.timeout = timeout_ms * 1e-3
+        self._log = log or (lambda now, event, detail: None)
+        self._decoder = P.Decoder()
+        self._seq = 0
+        self.armed = False
+        self.timed_out = False
+        self.code = VENT_CODE
+        self.ack_seq = 0
+        self.last_rx = -math.inf
+        self.adc_override: Optional[int] = None
+        self.t0: Optional[float] = None
+        self.info = P.Info(
+            P.VERSION, 16, 12, round(ADC.v_min * 1e6), round(ADC.v_max * 1e6),
+            round(DAC.v_min * 1e6), round(DAC.v_max * 1e6), round(rig.params.dt * 1e6),
+            self.max_timeout_ms,
+        )
+
+    def pressure(self, code: int) -> float:
+        """Pressure command [Pa] the valve gets from DAC ``code``."""
+        return self.valve.pressure(DAC.volts(code))
+
+    def receive(self, data: bytes, now: float) -> bytes:
+        """Handle bytes from the host at ``now`` [s]; return the replies."""
+        out = b""
+        for frame in self._decoder.feed(data):
+            self.last_rx = now
+            self.ack_seq = frame.seq
+            out += self._handle(frame, now)
+        return out
+
+    def _handle(self, frame: P.Frame, now: float) -> bytes:
+        try:
+            if frame.type == P.Type.HELLO:
+                self._set_vented(now, "hello", disarm=True)
+                self.timed_out = False
+                return self._send(P.Type.INFO, P.pack(self.info))
+            if frame.type == P.Type.ARM:
+                asked = P.unpack_u16(frame.payload)
+                ms = min(asked or self.max_timeout_ms, self.max_timeout_ms)
+                self.timeout = ms * 1e-3
+                self.armed, self.timed_out = True, False
+                self._log(now, "arm", f"timeout {ms} ms")
+                return self._ack(frame)
+            if frame.type == P.Type.COMMAND:
+                code = P.unpack_u16(frame.payload)
+                if not self.armed:
+                    return self._nak(P.NakReason.NOT_ARMED, frame.seq)
+                self._set_code(min(code, DAC.maxcode), now)
+                return b""
+            if frame.type == P.Type.VENT:
+                self._set_vented(now, "vent", disarm=True)
+                return self._ack(frame)
+            if frame.type == P.Type.HEARTBEAT:
+                return b""
+        except ValueError:
+            return self._nak(P.NakReason.BAD_LENGTH, frame.seq)
+        return self._nak(P.NakReason.UNKNOWN_TYPE, frame.seq)
+
+    def tick(self, now: float) -> bytes:
+        """One period at ``now`` [s]: timeout, valve, sample, rig step; return the SAMPLE."""
+        if self.t0 is None:
+            self.t0 = now
+        if self.armed and now - self.last_rx > self.timeout:
+            self.timed_out = True
+            self._set_vented(now, "timeout", disarm=True)
+        rig = self.rig
+        rig.command(self.pressure(self.code))
+        if self.adc_override is not None:
+            adc = self.adc_override
+        else:
+            adc = ADC.code(SENSOR_ZERO_V + rig.sample() / SENSOR_GAIN + 0.5 * ADC.lsb)
+        flags = (P.Flag.ARMED if self.armed else 0) | (P.Flag.TIMEOUT if self.timed_out else 0)
+        t_us = round((now - self.t0) * 1e6) & 0xFFFFFFFF
+        sample = P.Sample(
+            t_us, adc, self.code, int(flags), self.ack_seq, self._decoder.bad_frames & 0xFF
+        )
+        rig.step()
+        return self._send(P.Type.SAMPLE, P.pack(sample))
+
+    def power_off(self, now: float) -> None:
+        """The board loses power: the valve gets no voltage, i.e. it vents."""
+        self._set_vented(now, "stop", disarm=True)
+
+    def _set_code(self, code: int, now: float) -> None:
+        if code != self.code:
+            self.code = code
+            self._log(now, "dac", "")
+
+    def _set_vented(self, now: float, why: str, disarm: bool) -> None:
+        self.armed = self.armed and not disarm
+        self.code = VENT_CODE
+        self._log(now, why, "")
+
+    def _ack(self, frame: P.Frame) -> bytes:
+        return self._send(P.Type.ACK, P.pack(P.Ack(frame.type, frame.seq)))
+
+    def _nak(self, reason: P.NakReason, seq: int) -> bytes:
+        return self._send(P.Type.NAK, P.pack(P.Nak(int(reason), seq)))
+
+    def _send(self, ftype: P.Type, payload: bytes) -> bytes:
+        seq = self._seq
+        self._seq = (seq + 1) & 0xFFFF
+        return P.encode(ftype, seq, payload)
+
+
+class Emulator:
+    """:class:`Firmware` on a pseudo-terminal in real time, with faults and a record.
+
+    Parameters
+    ----------
+    rig:
+        The simulated rig (its ``dt`` is the sample period).
+    timeout_ms:
+        The firmware's command timeout.
+    record:
+        Open text file for the CSV record, or None.
+    fault, fault_at, fault_duration:
+        Fault to inject (one of :data:`FAULTS`), when (seconds after the
+        first ARM) and for how long (``late``, ``garbage``, ``crc``; the
+        others last).
+    """
+
+    def __init__(
+        self,
+        rig: SimRig,
+        timeout_ms: int = 100,
+        record: Optional[TextIO] = None,
+        fault: Optional[str] = None,
+        fault_at: float = 1.0,
+        fault_duration: float = math.inf,
+        seed: int = 0,
+    ) -> None:
+        if fault is not None and fault not in FAULTS:
+            raise ValueError(f"unknown fault {fault!r}; choose from {list(FAULTS)}")
+        self._record = record
+        self.firmware = Firmware(rig, timeout_ms, self._log)
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self.master, False)
+        self.port = os.ttyname(self._slave)
+        self.fault = fault
+        self.fault_at = fault_at
+        self.fault_duration = fault_duration
+        self._fault_t: Optional[float] = None
+        self._armed_since: Optional[float] = None
+        self._held = b""
+        self._rng = random.Random(seed)
+        self.dropped = 0
+        self._stop = False
+        self._log(time.monotonic(), "start", self.port)
+
+    def _log(self, now: float, event: str, detail: str) -> None:
+        if self._record is not None:
+            code = self.firmware.code
+            p = self.firmware.pressure(code)
+            self._record.write(f"{now:.6f},{event},{code},{p:.1f},{detail}\n")
+            if event != "dac":
+                self._record.flush()
+
+    def stop(self) -> None:
+        """Make :meth:`run` return after the current period."""
+        self._stop = True
+
+    def run(self, duration: float = math.inf, parent: Optional[int] = None) -> None:
+        """Run in real time for ``duration`` seconds, until :meth:`stop` or ``parent`` exits."""
+        dt = self.firmware.rig.params.dt
+        start = time.monotonic()
+        deadline = start
+        ticks = 0
+        while not self._stop and time.monotonic() - start < duration:
+            ticks += 1
+            if ticks % 20 == 0 and self._record is not None:
+                self._record.flush()  # readers see DAC changes within 20 ms
+            if parent is not None and ticks % 100 == 0 and os.getppid() != parent:
+                break
+            now = time.monotonic()
+            out = self.firmware.receive(self._read(), now)
+            due = 0
+            while deadline <= now and due < 100:
+                out += self.firmware.tick(deadline)
+                deadline += dt
+                due += 1
+            if deadline <= now:  # too far behind: resynchronise instead of racing
+                deadline = now + dt
+            self._write(self._inject(out, now))
+            time.sleep(max(0.0, deadline - time.monotonic()))
+        self.firmware.power_off(time.monotonic())
+        self.close()
+
+    def _in_fault(self, now: float) -> bool:
+        if self.fault is None:
+            return False
+        if self._fault_t is None:
+            if self._armed_since is None:
+                if not self.firmware.armed:
+                    return False
+                self._armed_since = now
+            if now - self._armed_since < self.fault_at:
+                return False
+            self._fault_t = now
+            self._log(now, "fault", self.fault)
+            if self.fault == "unplug":
+                os.close(self.master)
+                self.master = -1
+        return now - self._fault_t < self.fault_duration
+
+    def _inject(self, out: bytes, now: float) -> bytes:
+        fw = self.firmware
+        active = self._in_fault(now)
+        if self.fault in ("rail_lo", "rail_hi"):
+            fw.adc_override = (0 if self.fault == "rail_lo" else ADC.maxcode) if active else None
+        elif self.fault == "garbage" and active and out:
+            out = bytes(self._rng.getrandbits(8) for _ in range(24)) + out
+        elif self.fault == "crc" and active and out:
+            out = bytes(out[:-1]) + bytes([out[-1] ^ 0xFF])
+        elif self.fault == "late":
+            if active:
+                self._held += out
+                return b""
+            out, self._held = self._held + out, b""
+        return out
+
+    def _read(self) -> bytes:
+        if self.master < 0:
+            return b""
+        try:
+            return os.read(self.master, 4096)
+        except OSError:  # nothing waiting (EAGAIN), or the host side is gone (EIO)
+            return b""
+
+    def _write(self, data: bytes) -> None:
+        if self.master < 0 or not data:
+            return
+        try:
+            n = os.write(self.master, data)
+        except OSError:  # buffer full (EAGAIN) or host gone: the bytes are lost
+            n = 0
+        self.dropped += len(data) - n
+
+    def close(self) -> None:
+        """Close both sides of the pseudo-terminal."""
+        for fd in (self.master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.master = self._slave = -1
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pma-epsmc emulate``."""
+    parser.add_argument("--rig", type=Path, help="rig parameter file (default: pma-bench-v1)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
+    parser.add_argument(
+        "--timeout-ms", type=int, default=100, help="firmware command timeout [ms] (default 100)"
+    )
+    parser.add_argument("--record", type=Path, help="CSV record of what reached the valve")
+    parser.add_argument("--duration", type=float, default=math.inf, help="stop after [s]")
+    parser.add_argument("--link", type=Path, help="also make this symlink to the port")
+    parser.add_argument("--fault", choices=FAULTS, help="fault to inject (tests, benchmarks)")
+    parser.add_argument(
+        "--fault-at", type=float, default=1.0, help="seconds after the first ARM (default 1)"
+    )
+    parser.add_argument(
+        "--fault-duration", type=float, default=math.inf, help="how long it lasts [s]"
+    )
+    parser.add_argument(
+        "--parent", type=int, default=None,
+        help="stop (valve vented) when process PARENT is gone (the driver's own emulator)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the emulator, print the port path, run until SIGINT/SIGTERM or ``--duration``."""
+    params = RigParams.load(args.rig) if args.rig else RigParams()
+    rig = SimRig(params)
+    if args.seed is not None:
+        rig.reset(args.seed)
+    record = open(args.record, "w", encoding="utf-8") if args.record else None
+    emu = Emulator(rig, args.timeout_ms, record, args.fault, args.fault_at, args.fault_duration)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: emu.stop())
+    if args.link:
+        args.link.unlink(missing_ok=True)
+        args.link.symlink_to(emu.port)
+    print(emu.port, flush=True)
+    try:
+        emu.run(args.duration, args.parent)
+    finally:
+        if args.link:
+            args.link.unlink(missing_ok=True)
+        if record is not None:
+            record.close()
+    return 0
+
+
+def spawn(*options: str) -> tuple[subprocess.Popen, str]:
+    """Start ``pma-epsmc emulate OPTIONS`` in a new process; return it and its port.
+
+    The child finds this checkout of the package whether or not it is installed.
+    """
+    root = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pma_epsmc.cli", "emulate", *options],
+        stdout=subprocess.PIPE, text=True, env=env,
+    )
+    assert proc.stdout is not None
+    port = proc.stdout.readline().strip()
+    if not port:
+        proc.wait(5)
+        raise RuntimeError(f"emulator exited with {proc.returncode} before printing its port")
+    return proc, port
+
+
+class EmulatedBackend(SerialBackend):
+    """The serial backend on an emulator it starts itself (``backend: emulated``).
+
+    The emulator runs in its own process, exactly as ``pma-epsmc emulate``
+    would, so killing the driver still leaves the emulated firmware to vent.
+    """
+
+    name = "emulated"
+
+    def __init__(self, params: SerialParams, rig_file: str = "", record: str = "") -> None:
+        super().__init__(params, port="(emulator not started)")
+        self._options = [
+            "--timeout-ms", str(max(1, round(params.firmware_timeout * 1e3))),
+            "--parent", str(os.getpid()),
+        ]
+        if rig_file:
+            self._options += ["--rig", rig_file]
+        if record:
+            self._options += ["--record", record]
+        self._proc: Optional[subprocess.Popen] = None
+
+    def open(self) -> None:
+        """Start the emulator, then open its port as the serial backend does."""
+        try:
+            self._proc, self.port_name = spawn(*self._options)
+        except (OSError, RuntimeError) as exc:
+            raise BackendUnavailable(f"cannot start the rig emulator: {exc}") from exc
+        try:
+            super().open()
+        except BackendError:
+            self._stop_emulator()
+            raise
+
+    def close(self) -> None:
+        """Close the port and stop the emulator."""
+        super().close()
+        self._stop_emulator()
+
+    def _stop_emulator(self) -> None:
+        if self._proc is not None:
+            self._proc.terminate()
+            try:
+                self._proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+            self._proc = None
+
+
+class Event(NamedTuple):
+    """One line of an emulator record."""
+
+    t: float  # monotonic time [s] (the same clock in every process of this machine)
+    event: str  # start, hello, arm, dac, vent, timeout, fault, stop
+    code: int  # DAC code after the event
+    pressure: float  # pressure command the valve got [Pa]
+    detail: str
+
+
+def read_record(path: Union[str, Path]) -> list[Event]:
+    """The events of an emulator record (``--record``), in order."""
+    events = []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        t, event, code, pressure, detail = line.split(",", 4)
+        events.append(Event(float(t), event, int(code), float(pressure), detail))
+    return events
+
+
+def vented_at(events: list[Event], after: float) -> Optional[float]:
+    """When the valve was first vented at or after ``after`` (and stayed so), or None."""
+    since: Optional[float] = None
+    for e in events:
+        if e.t < after:
+            continue
+        if e.event in VENTING_EVENTS or e.code == VENT_CODE:
+            since = e.t if since is None else since
+        else:
+            since = None
+    return since

@@ -1,0 +1,260 @@
+"""The serial rig: a microcontroller board (ADC for the sensor, DAC for the valve) over USB.
+
+Speaks :mod:`.protocol` (``docs/serial-protocol.md``) through pyserial.  The
+board streams one sample per period on its own clock, so reads are paced by
+the hardware.  Every host frame resets the board's command timeout; while the
+valve is disabled the backend sends heartbeats so the link stays supervised.
+Anything the link does wrong beyond the configured tolerance raises
+:class:`.backend.BackendError`: silence, late acknowledgements, corrupted frames,
+the board venting on its own timeout, a port that disappears.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Optional
+
+from ..spec import param
+from . import protocol as P
+from .backend import Backend, BackendError, BackendUnavailable
+from .chain import Dac
+
+#: Window over which link errors are counted against ``max_link_errors`` [s].
+ERROR_WINDOW = 1.0
+
+
+@dataclass(frozen=True)
+class SerialParams:
+    """The serial link and the tolerances of its supervision."""
+
+    port: str = param(
+        "/dev/ttyACM0", description="serial device of the rig's board", read_only=True
+    )
+    baudrate: int = param(
+        921600, 9600, 12_000_000, "UART speed (USB CDC boards ignore it)", "Bd", read_only=True
+    )
+    firmware_timeout: float = param(
+        0.1, 0.005, 6.5, "the board vents by itself after this long without a valid frame", "s",
+        read_only=True,
+    )
+    sample_timeout: float = param(
+        0.05, 0.002, 1.0, "no sample from the board for this long is a fault", "s"
+    )
+    max_link_errors: int = param(
+        5, 0, 1000, "bad frames (either direction) tolerated within one second"
+    )
+    max_ack_lag: int = param(
+        50, 1, 30000, "host frames the board may fall behind in acknowledging"
+    )
+    open_timeout: float = param(
+        1.0, 0.05, 30.0, "time the board has to answer HELLO", "s", read_only=True
+    )
+
+
+def _lag(sent: int, acked: int) -> int:
+    return (sent - acked) & 0xFFFF
+
+
+class SerialBackend(Backend):
+    """The serial rig on ``port`` (or ``params.port``); ``clock`` is a steady clock [s]."""
+
+    name = "serial"
+    paced = True
+
+    def __init__(
+        self,
+        params: SerialParams,
+        port: Optional[str] = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        super().__init__()
+        self.params = params
+        self.port_name = port or params.port
+        self._clock = clock
+        self._port: Any = None
+        self._decoder = P.Decoder()
+        self._seq = 0
+        self._send_lock = threading.Lock()
+        self._last_tx = -float("inf")
+        self._arm_seq: Optional[int] = None  # seq of the ARM while enabled
+        self._errors: collections.deque[float] = collections.deque()
+        self._seen_bad = 0
+        self._seen_rx_errors: Optional[int] = None
+        self.info: Optional[P.Info] = None
+        self._adc: Optional[Dac] = None
+        self.counts = dict(samples=0, skipped=0, naks=0, link_errors=0, board_rx_errors=0)
+        self.ack_lag = 0
+
+    def set_tolerances(self, params: SerialParams) -> None:
+        """Use new (live-tunable) supervision tolerances from the next sample on."""
+        self.params = params
+
+    def open(self) -> None:
+        """Open the port, greet the board (HELLO -> INFO) and leave the valve vented."""
+        try:
+            import serial
+        except ImportError as exc:
+            raise BackendUnavailable(
+                "the serial backend needs pyserial: pip install pyserial "
+                "(or the package's 'serial' extra)"
+            ) from exc
+        try:
+            self._port = serial.Serial(
+                self.port_name, self.params.baudrate, timeout=0.001,
+                write_timeout=self.params.sample_timeout, exclusive=True,
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise BackendUnavailable(f"cannot open serial port {self.port_name}: {exc}") from exc
+        self._port.reset_input_buffer()
+        self._decoder = P.Decoder()
+        self._send(P.Type.HELLO)
+        deadline = self._clock() + self.params.open_timeout
+        while self.info is None:
+            for frame in self._receive():
+                if frame.type == P.Type.INFO:
+                    self._set_info(P.unpack(P.Info, frame.payload))
+            if self.info is None and self._clock() > deadline:
+                self.close()
+                raise BackendUnavailable(
+                    f"no answer to HELLO from {self.port_name} within "
+                    f"{self.params.open_timeout:g} s: is it the rig's board?"
+                )
+
+    def _set_info(self, info: P.Info) -> None:
+        if info.version != P.VERSION:
+            raise BackendError(f"board speaks protocol {info.version}, host {P.VERSION}")
+        self.info = info
+        self.period = info.period_us * 1e-6
+        self._dac = Dac(info.dac_min_uv * 1e-6, info.dac_max_uv * 1e-6, (1 << info.dac_bits) - 1)
+        self._adc = Dac(info.adc_min_uv * 1e-6, info.adc_max_uv * 1e-6, (1 << info.adc_bits) - 1)
+
+    def enable(self) -> None:
+        """ARM the board's valve output with the configured firmware timeout."""
+        timeout_ms = max(1, round(self.params.firmware_timeout * 1e3))
+        self._arm_seq = self._send(P.Type.ARM, P.pack_u16(timeout_ms))
+
+    def read_position_voltage(self) -> float:
+        """Wait for the board's next sample (the freshest, if several are queued)."""
+        deadline = self._clock() + self.params.sample_timeout
+        latest: Optional[P.Sample] = None
+        while True:
+            expired = self._clock() > deadline  # before the read: a stalled host reads once more
+            for frame in self._receive():
+                if frame.type == P.Type.SAMPLE:
+                    if latest is not None:
+                        self.counts["skipped"] += 1
+                    latest = P.unpack(P.Sample, frame.payload)
+                    self._check_sample(latest)
+                elif frame.type == P.Type.NAK:
+                    self.counts["naks"] += 1
+            self._check_link()
+            if latest is not None and not self._port.in_waiting:
+                break
+            if expired and latest is None:
+                raise BackendError(
+                    f"no sample from the board for {self.params.sample_timeout * 1e3:.0f} ms "
+                    "(late or lost replies)"
+                )
+        self.counts["samples"] += 1
+        if self._arm_seq is None and self._clock() - self._last_tx > self.params.firmware_timeout / 4:
+            self._send(P.Type.HEARTBEAT)
+        assert self._adc is not None
+        return self._adc.volts(latest.adc)
+
+    def _check_sample(self, s: P.Sample) -> None:
+        if self._seen_rx_errors is not None:
+            new = (s.rx_errors - self._seen_rx_errors) & 0xFF
+            self.counts["board_rx_errors"] += new
+            self._link_errors(new)
+        self._seen_rx_errors = s.rx_errors
+        self.ack_lag = _lag(self._seq - 1, s.ack_seq)
+        if self.ack_lag > self.params.max_ack_lag:
+            raise BackendError(
+                f"board acknowledges {self.ack_lag} frames late (late replies; "
+                f"tolerance {self.params.max_ack_lag})"
+            )
+        if self._arm_seq is not None and _lag(s.ack_seq, self._arm_seq) < 0x8000:
+            if s.flags & P.Flag.TIMEOUT:
+                raise BackendError("board vented on its own command timeout (host too slow)")
+            if not s.flags & P.Flag.ARMED:
+                raise BackendError("board disarmed the valve by itself")
+
+    def _link_errors(self, n: int) -> None:
+        now = self._clock()
+        self.counts["link_errors"] += n
+        self._errors.extend([now] * n)
+
+    def _check_link(self) -> None:
+        bad = self._decoder.bad_frames + self._decoder.resyncs
+        self._link_errors(bad - self._seen_bad)
+        self._seen_bad = bad
+        now = self._clock()
+        while self._errors and now - self._errors[0] > ERROR_WINDOW:
+            self._errors.popleft()
+        if len(self._errors) > self.params.max_link_errors:
+            raise BackendError(
+                f"serial link corrupted: {len(self._errors)} bad frames or resyncs in "
+                f"{ERROR_WINDOW:g} s ({self._decoder.bad_frames} bad frames, "
+                f"{self._decoder.garbage} garbage bytes so far)"
+            )
+
+    def write_valve_voltage(self, volts: float) -> None:
+        """Send the DAC code of ``volts`` (the highest code not above it)."""
+        if self._arm_seq is None:
+            raise BackendError("valve written while disabled")
+        self._send(P.Type.COMMAND, P.pack_u16(self.dac.code(volts)))
+
+    def vent(self) -> None:
+        """Send VENT: the board vents and disarms the valve."""
+        self._arm_seq = None
+        self._send(P.Type.VENT)
+
+    def close(self) -> None:
+        """Vent (best effort: a lost port cannot be told) and close the port."""
+        if self._port is None:
+            return
+        try:
+            self.vent()
+        except BackendError:
+            pass
+        try:
+            self._port.close()
+        except OSError:
+            pass
+        self._port = None
+
+    def status(self) -> dict[str, Any]:
+        """Link counters for the diagnostics."""
+        d = self._decoder
+        return dict(
+            port=self.port_name,
+            bad_frames=d.bad_frames,
+            garbage_bytes=d.garbage,
+            resyncs=d.resyncs,
+            ack_lag=self.ack_lag,
+            firmware_timeout=self.params.firmware_timeout,
+            **self.counts,
+        )
+
+    def _send(self, ftype: P.Type, payload: bytes = b"") -> int:
+        if self._port is None:
+            raise BackendError(f"serial port {self.port_name} is not open")
+        with self._send_lock:  # the node writes from two threads
+            seq = self._seq
+            self._seq = (seq + 1) & 0xFFFF
+            try:
+                self._port.write(P.encode(ftype, seq, payload))
+            except Exception as exc:  # SerialException, SerialTimeoutException, OSError
+                raise BackendError(f"serial port {self.port_name} lost: {exc}") from exc
+            self._last_tx = self._clock()
+        return seq
+
+    def _receive(self) -> list[P.Frame]:
+        try:
+            data = self._port.read(max(1, self._port.in_waiting))
+        except Exception as exc:  # SerialException on a port that disappeared
+            raise BackendError(f"serial port {self.port_name} lost: {exc}") from exc
+        return self._decoder.feed(data) if data else []

@@ -1,0 +1,471 @@
+"""The ``controller`` node: one control law on the joint_state stream, made safe.
+
+The node only translates: each ``joint_state`` sample is checked
+(:mod:`pma_epsmc.safety`), handed with the current reference
+(:mod:`pma_epsmc.trajectory`) to a core :class:`~pma_epsmc.controllers.base.Controller`,
+and the shaped command goes out on ``pressure_command`` stamped with the
+sample's stamp.  Parameters (gains of every law, ``loop.``, ``safety.``,
+``model.``) are the spec dataclasses of the core, declared through
+:mod:`pma_epsmc.nodes.params`; live changes apply between two samples,
+atomically, and a switch of ``controller`` is bumpless.
+
+Topics, services and QoS: docs/ros-interface.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..config import CONTROLLER_NODE, GAINS_FILE, MODEL_FILE
+from ..controllers import REGISTRY, Controller, LoopConfig, make
+from ..model import PmaModel
+from ..paramfile import load_param_file, section, share_file
+from ..reference import RefSample
+from ..safety import ESTOP, RUNNING, TIMEOUT, SafetyConfig, Supervisor, check_reference
+from ..safety import check_sample, check_stamp
+from ..spec import param
+from ..trajectory import SetpointStream, Trajectory
+from .common import (
+    EVENT_QOS,
+    SAMPLE_PUB,
+    SAMPLE_SUB,
+    Window,
+    main_for,
+    steady_clock,
+    to_sec,
+)
+from .params import Params, replace_values
+
+#: Default node name; shipped parameter files use ``/**/controller``.
+NODE_NAME = CONTROLLER_NODE
+
+#: Names (in order) of the values published on ``~/state``.
+STATE_FIELDS = (
+    "xd", "vd", "ad", "proxy", "s_p", "s_x", "error", "u_unsat", "u", "x_hat", "v_hat",
+    "command",
+)
+
+_LEVEL = {RUNNING: DiagnosticStatus.OK, TIMEOUT: DiagnosticStatus.ERROR,
+          ESTOP: DiagnosticStatus.ERROR}
+
+
+@dataclass(frozen=True)
+class ControllerFiles:
+    """Where the defaults come from (read first: they give the other parameters' defaults)."""
+
+    model_file: str = param(
+        "", read_only=True,
+        description="model parameter file from pma-epsmc identify ('' = shipped identified model)",
+    )
+    gains_file: str = param(
+        "", read_only=True,
+        description="parameter file of default gains ('' = shipped tuned gains)",
+    )
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    """Top-level parameters of the controller node (no prefix)."""
+
+    controller: str = param(
+        "epsmc", choices=tuple(REGISTRY),
+        description="active control law; switching at run time is bumpless",
+    )
+    joint_name: str = param(
+        "", read_only=True,
+        description="joint to control in joint_state ('' = the message's only joint)",
+    )
+    enable_on_start: bool = param(
+        True, read_only=True, description="run the law as soon as samples arrive"
+    )
+    use_measured_velocity: bool = param(
+        False, description="use joint_state velocity where the sample has one, not the observer"
+    )
+    reference_bandwidth_hz: float = param(
+        2.0, 0.01, 100.0, "smoothing of set-points that come as positions only", "Hz",
+        read_only=True,
+    )
+    reference_horizon: float = param(
+        0.1, 0.0, 10.0, "longest extrapolation of a streamed set-point with derivatives", "s",
+        read_only=True,
+    )
+    state_decimation: int = param(1, 1, 100000, "publish ~/state every N samples")
+    diagnostics_period: float = param(
+        1.0, 0.05, 60.0, "period of /diagnostics", "s", read_only=True
+    )
+
+
+def shipped_defaults(gains_file: str) -> dict[str, Any]:
+    """Default parameter values from the gains file (``{}`` if there is none yet)."""
+    path = gains_file or share_file(GAINS_FILE)
+    return load_param_file(path, CONTROLLER_NODE) if path else {}
+
+
+def load_model(model_file: str) -> tuple[PmaModel, str]:
+    """The EPSMC model from ``model_file`` (or the shipped one) and where it came from."""
+    path = model_file or share_file(MODEL_FILE)
+    if not path:
+        return PmaModel(), "PmaModel defaults (no identified model shipped yet)"
+    return PmaModel.load(path), str(path)
+
+
+class ControllerNode(Node):
+    """EPSMC (or another law) on the ``joint_state`` stream; see the module docstring."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
+        self.params = params = Params(self)
+        files = params.declare("", ControllerFiles(), key="files")
+        defaults = shipped_defaults(files.gains_file)
+        sections = ("loop", "safety", "model", *REGISTRY)
+        unknown = {k for k, v in defaults.items() if isinstance(v, Mapping)} - set(sections)
+        if unknown:
+            raise ValueError(f"gains file: unknown section(s) {sorted(unknown)}")
+        scalars = {k: v for k, v in defaults.items() if not isinstance(v, Mapping)}
+        self.cfg: ControllerNodeConfig = params.declare(
+            "", replace_values(ControllerNodeConfig(), scalars), key="node"
+        )
+        self.loop: LoopConfig = params.declare(
+            "loop.", replace_values(LoopConfig(), section(defaults, "loop"))
+        )
+        self.safety: SafetyConfig = params.declare(
+            "safety.", replace_values(SafetyConfig(), section(defaults, "safety"))
+        )
+        model, self.model_source = load_model(files.model_file)
+        self.model: PmaModel = params.declare(
+            "model.", replace_values(model, section(defaults, "model"))
+        )
+        self.gains: dict[str, Any] = {
+            name: params.declare(
+                f"{name}.", replace_values(cls.Gains(), section(defaults, name)), key=name
+            )
+            for name, cls in REGISTRY.items()
+        }
+        self.ctrl: Controller = self._build(self.cfg.controller, self.loop, self.model)
+        self.sup = Supervisor(
+            self.safety, self.loop.p_min, self.loop.p_max, enabled=self.cfg.enable_on_start
+        )
+        self.stream = SetpointStream(
+            self.cfg.reference_bandwidth_hz, self.loop.nominal_dt, self.cfg.reference_horizon
+        )
+        self.trajectory: Optional[Trajectory] = None
+        params.start(check=self._check)
+
+        self.steady = steady_clock()
+        self.rejected: dict[str, int] = {}
+        self.samples = 0
+        self.compute_us = Window()
+        self.stamp_to_publish_us = Window()
+        self._t_last: Optional[float] = None
+        self._last_stamp = None
+        self._answer = FluidPressure()
+        self._answer.header.frame_id = self.cfg.joint_name
+        self._state = JointState(name=list(STATE_FIELDS))
+        self._rate_count = 0
+        self._rate_t = self.steady.now().nanoseconds * 1e-9
+        self.loop_rate_hz = 0.0
+
+        self.pub_command = self.create_publisher(FluidPressure, "pressure_command", SAMPLE_PUB)
+        self.pub_state = self.create_publisher(JointState, "~/state", SAMPLE_PUB)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", EVENT_QOS)
+        self.create_subscription(JointState, "joint_state", self._on_sample, SAMPLE_SUB)
+        self.create_subscription(JointTrajectoryPoint, "reference", self._on_point, SAMPLE_SUB)
+        self.create_subscription(
+            JointTrajectory, "reference_trajectory", self._on_trajectory, EVENT_QOS
+        )
+        self.create_subscription(Bool, "estop", self._on_estop, EVENT_QOS)
+        self.create_service(SetBool, "~/enable", self._on_enable)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._watchdog = None
+        self._arm_watchdog()
+        self.create_timer(self.cfg.diagnostics_period, self._publish_diagnostics,
+                          clock=self.steady)
+        self.get_logger().info(
+            f"{self.cfg.controller} on joint_state; model from {self.model_source}"
+        )
+
+    # --- parameters -------------------------------------------------------------------
+
+    def _build(self, name: str, loop: LoopConfig, model: PmaModel,
+               gains: Optional[Mapping[str, Any]] = None) -> Controller:
+        gains = self.gains if gains is None else gains
+        return make(name, gains[name], loop, model)
+
+    def _check(self, cand: Mapping[str, Any]) -> None:
+        """Reject a batch the laws would not accept (cross-field gain rules)."""
+        for name in REGISTRY:
+            self._build(name, cand["loop."], cand["model."], gains=cand)
+
+    def _apply(self, changed: Mapping[str, Any], t: float, y: float) -> None:
+        """Take accepted parameter changes between two samples."""
+        rebuild = False
+        if "node" in changed:
+            new = changed["node"]
+            rebuild = new.controller != self.cfg.controller
+            self.cfg = new
+        if "loop." in changed or "model." in changed:
+            self.loop = changed.get("loop.", self.loop)
+            self.model = changed.get("model.", self.model)
+            rebuild = True
+        for name in REGISTRY:
+            if name in changed:
+                self.gains[name] = changed[name]
+                if name == self.ctrl.name and not rebuild:
+                    self.ctrl.set_gains(changed[name])
+        if "safety." in changed or "loop." in changed:
+            old = self.safety.sensor_timeout
+            self.safety = changed.get("safety.", self.safety)
+            self.sup.configure(self.safety, self.loop.p_min, self.loop.p_max)
+            if self.safety.sensor_timeout != old:
+                self._arm_watchdog()
+        if rebuild:
+            running = self.ctrl.started
+            self.ctrl = self._build(self.cfg.controller, self.loop, self.model)
+            if running:
+                self.ctrl.reset(t, y, self.sup.applied)  # bumpless: from the applied command
+
+    # --- inputs -----------------------------------------------------------------------
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def _position(self, msg: JointState) -> tuple[Optional[float], Optional[float], str]:
+        """``(y, v or None, "")`` of our joint in a sample, or ``(None, None, reason)``."""
+        pos, names = msg.position, msg.name
+        joint = self.cfg.joint_name
+        if joint:
+            if joint not in names:
+                return None, None, "joint not in sample"
+            if len(pos) != len(names):
+                return None, None, "wrong-length arrays"
+            i = names.index(joint)
+        else:
+            if len(pos) != 1 or len(names) > 1:
+                return None, None, "wrong-length arrays"
+            i = 0
+        vel = msg.velocity
+        v = vel[i] if len(vel) == len(pos) and self.cfg.use_measured_velocity else None
+        if v is not None and not math.isfinite(v):
+            return None, None, "non-finite velocity"
+        return pos[i], v, ""
+
+    def _on_sample(self, msg: JointState) -> None:
+        """One control period: check, run the law, shape and publish the command."""
+        t0 = self.steady.now().nanoseconds
+        y, v_meas, reason = self._position(msg)
+        stamp = to_sec(msg.header.stamp)
+        if not reason:
+            if self._t_last is not None and stamp == self._t_last:
+                # The same sample again (a lockstep resend): answer it again.
+                self.pub_command.publish(self._answer)
+                self._reject("duplicate sample")
+                return
+            now_ros = self.get_clock().now().nanoseconds * 1e-9
+            reason = (check_stamp(self.safety, stamp, now_ros, self._t_last)
+                      or check_sample(self.safety, y))
+        if reason:
+            self._reject(reason)
+            return
+        changed = self.params.take()
+        if changed:
+            self._apply(changed, stamp, y)
+        now = t0 * 1e-9
+        dt = stamp - self._t_last if self._t_last is not None else self.loop.nominal_dt
+        self._t_last = stamp
+        restart = self.sup.sample(now)
+        self._watchdog.reset()
+        ctrl = self.ctrl
+        if restart:
+            if not self.stream.started:
+                self.stream.reset(y)
+            ctrl.reset(stamp, y, self.sup.applied)
+        u_law = None
+        ref = None
+        if self.sup.mode(now) == RUNNING:
+            ref = self._reference(stamp)
+            u_law = ctrl.update(stamp, y, ref, v_meas)
+        u = self.sup.command(now, u_law, y, min(max(dt, 0.0), 0.1))
+        answer = self._answer
+        answer.header.stamp = msg.header.stamp
+        answer.fluid_pressure = u
+        self.pub_command.publish(answer)
+        self.samples += 1
+        self._rate_count += 1
+        t1 = self.steady.now().nanoseconds
+        self.compute_us.add((t1 - t0) * 1e-3)
+        self.stamp_to_publish_us.add(
+            (self.get_clock().now().nanoseconds * 1e-9 - stamp) * 1e6
+        )
+        if ref is not None and self.samples % self.cfg.state_decimation == 0:
+            self._publish_state(msg, ref, u)
+
+    def _reference(self, t: float) -> RefSample:
+        raw = self.trajectory(t) if self.trajectory is not None else self.stream.sample(t)
+        ref, note = check_reference(self.safety, raw)
+        if note:
+            self._reject(note)
+        return ref if ref is not None else RefSample(self.ctrl.x_hat)
+
+    def _on_point(self, msg: JointTrajectoryPoint) -> None:
+        """A streamed set-point: positions (and, if given, velocities, accelerations)."""
+        n = len(msg.positions)
+        if n != 1 or len(msg.velocities) > 1 or len(msg.accelerations) > 1 or (
+            msg.accelerations and not msg.velocities
+        ):
+            self._reject("wrong-length arrays")
+            return
+        x = msg.positions[0]
+        v = msg.velocities[0] if msg.velocities else None
+        a = msg.accelerations[0] if msg.accelerations else None
+        ref, note = check_reference(
+            self.safety, RefSample(x, 0.0 if v is None else v, 0.0 if a is None else a)
+        )
+        if ref is None:
+            self._reject(note)
+            return
+        if note:
+            self._reject(note)
+            if ref.x != x:  # clamped into the workspace: a set-point at rest there
+                v = a = None
+        self.trajectory = None
+        self.stream.push(self.get_clock().now().nanoseconds * 1e-9, ref.x,
+                         None if v is None else ref.v, None if a is None else ref.a)
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        """A whole trajectory; header.stamp zero means it starts on receipt."""
+        try:
+            self.trajectory = self._trajectory(msg)
+        except ValueError as exc:
+            self._reject(f"bad trajectory: {exc}")
+
+    def _trajectory(self, msg: JointTrajectory) -> Trajectory:
+        joint = self.cfg.joint_name
+        names = list(msg.joint_names)
+        if joint and names:
+            if joint not in names:
+                raise ValueError("joint not in trajectory")
+            i = names.index(joint)
+        elif len(names) > 1:
+            raise ValueError("several joints and no joint_name set")
+        else:
+            i = 0
+        width = max(len(names), 1)
+        start = to_sec(msg.header.stamp) or self.get_clock().now().nanoseconds * 1e-9
+        times, xs, vs, accs = [], [], [], []
+        for p in msg.points:
+            if len(p.positions) != width or len(p.velocities) not in (0, width) or len(
+                p.accelerations
+            ) not in (0, width):
+                raise ValueError("wrong-length arrays")
+            times.append(start + to_sec(p.time_from_start))
+            xs.append(p.positions[i])
+            vs.append(p.velocities[i] if p.velocities else None)
+            accs.append(p.accelerations[i] if p.accelerations else None)
+        lo, hi = self.safety.x_min, self.safety.x_max
+        if any(not (lo <= x <= hi) for x in xs if math.isfinite(x)):
+            raise ValueError("positions outside the workspace")
+        have_v = all(v is not None for v in vs)
+        have_a = have_v and all(a is not None for a in accs)
+        return Trajectory(times, xs, vs if have_v else None, accs if have_a else None)
+
+    def _on_estop(self, msg: Bool) -> None:
+        """E-stop: vent at once and latch (also disables the law) until ~/reset."""
+        if not msg.data:
+            return
+        self.sup.estop()
+        self.sup.enable(False)
+        self._publish_safe()
+        self.get_logger().error("e-stop: vented, latched until ~/reset")
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
+        why = self.sup.enable(bool(request.data))
+        response.success = not why
+        response.message = why or ("enabled" if request.data else "disabled")
+        return response
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        self.sup.reset()
+        mode = self.sup.check(self.steady.now().nanoseconds * 1e-9)
+        response.success = mode not in (ESTOP, TIMEOUT)
+        response.message = f"latches cleared; mode {mode}"
+        return response
+
+    # --- outputs ----------------------------------------------------------------------
+
+    def _arm_watchdog(self) -> None:
+        """(Re)create the sensor watchdog: fires just after ``sensor_timeout`` of silence."""
+        if self._watchdog is not None:
+            self.destroy_timer(self._watchdog)
+        period = self.safety.sensor_timeout + 0.25 * self.loop.nominal_dt
+        self._watchdog = self.create_timer(period, self._on_watchdog, clock=self.steady)
+
+    def _on_watchdog(self) -> None:
+        mode = self.sup.check(self.steady.now().nanoseconds * 1e-9)
+        if mode in (TIMEOUT, ESTOP):
+            self._publish_safe()
+
+    def _publish_safe(self) -> None:
+        """Publish the safe command now (no sample to answer: stamped with the clock)."""
+        now = self.steady.now().nanoseconds * 1e-9
+        msg = FluidPressure()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.cfg.joint_name
+        msg.fluid_pressure = self.sup.command(now, None, None, self.safety.sensor_timeout)
+        self.pub_command.publish(msg)
+
+    def _publish_state(self, sample: JointState, ref: RefSample, command: float) -> None:
+        s = self.ctrl.state()
+        values = dict(s, xd=ref.x, vd=ref.v, ad=ref.a, command=command)
+        msg = self._state
+        msg.header.stamp = sample.header.stamp
+        msg.position = [float(values[k]) for k in STATE_FIELDS]
+        self.pub_state.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        now = self.steady.now().nanoseconds * 1e-9
+        mode = self.sup.check(now)
+        span = now - self._rate_t
+        if span > 0:
+            self.loop_rate_hz = self._rate_count / span
+        self._rate_count, self._rate_t = 0, now
+        values = {
+            "mode": mode,
+            "controller": self.ctrl.name,
+            "loop_rate_hz": f"{self.loop_rate_hz:.1f}",
+            "compute_p50_us": f"{self.compute_us.percentile(50):.1f}",
+            "compute_p99_us": f"{self.compute_us.percentile(99):.1f}",
+            "stamp_to_command_p50_us": f"{self.stamp_to_publish_us.percentile(50):.1f}",
+            "stamp_to_command_p99_us": f"{self.stamp_to_publish_us.percentile(99):.1f}",
+            "samples": str(self.samples),
+            "sensor_timeouts": str(self.sup.timeouts),
+            "estop_latched": str(self.sup.estopped).lower(),
+            "saturated": str(self.ctrl.saturated).lower(),
+            "reference": "trajectory" if self.trajectory is not None else "stream",
+            "command_pa": f"{self.sup.applied:.1f}",
+            "model": self.model_source,
+        }
+        values.update({f"rejected: {k}": str(v) for k, v in sorted(self.rejected.items())})
+        status = DiagnosticStatus(
+            level=_LEVEL.get(mode, DiagnosticStatus.WARN),
+            name=f"{self.get_fully_qualified_name()}: {self.ctrl.name}",
+            message=mode,
+            hardware_id=self.cfg.joint_name or "pma",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def main(args: Optional[Sequence[str]] = None) -> int:
+    """Console script ``controller`` (``ros2 run pma_epsmc controller``)."""
+    return main_for(ControllerNode, args)

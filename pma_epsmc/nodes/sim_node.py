@@ -1,0 +1,220 @@
+"""The ``sim`` node: the simulated rig (:class:`~pma_epsmc.rig.SimRig`) on ROS topics.
+
+Real-time mode (default): a steady-clock timer steps the rig at ``1/dt`` on
+wall time (catching up missed periods, counted as late) and publishes the
+measured position on ``joint_state`` stamped with the node's clock; the latest
+``pressure_command`` is applied to the valve as it arrives.
+
+Lockstep mode (``lockstep: true``): one plant step per received command that
+answers the pending sample (same stamp); samples are stamped with the rig's
+own time, which is also published on ``/clock``, so nodes with
+``use_sim_time: true`` follow it.  Runs are then bit-reproducible through DDS.
+
+The true state (position, velocity, valve pressure) is published on
+``~/true_state`` for metrics only: a real rig has no such topic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+
+from ..config import RIG_FILE
+from ..paramfile import share_file
+from ..rig import RigParams, SimRig
+from ..spec import param
+from .common import (
+    EVENT_QOS,
+    SAMPLE_PUB,
+    SAMPLE_SUB,
+    Window,
+    from_sec,
+    main_for,
+    steady_clock,
+    to_sec,
+)
+from .params import Params
+
+NODE_NAME = "sim"
+
+#: Names (in order) of the values published on ``~/true_state``.
+TRUE_FIELDS = ("x", "v", "p_valve", "p_command", "t")
+
+#: Most periods one timer tick catches up; beyond that the rig's time is resynchronised.
+MAX_CATCH_UP = 20
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """Top-level parameters of the sim node (no prefix); the rig's are ``plant.*`` etc."""
+
+    rig_file: str = param(
+        "", read_only=True,
+        description="RigParams parameter file ('' = the shipped config/rig_nominal.yaml)",
+    )
+    lockstep: bool = param(
+        False, read_only=True,
+        description="one plant step per answered sample, stamped with sim time on /clock",
+    )
+    joint_name: str = param("muscle", read_only=True, description="joint name in joint_state")
+    resend_period: float = param(
+        0.1, 1e-3, 10.0, "lockstep: publish the pending sample again after this silence", "s",
+        read_only=True,
+    )
+    external_force: float = param(
+        0.0, -1e4, 1e4, "external force on the muscle, positive toward contraction", "N"
+    )
+    hold: bool = param(False, description="hold the joint rigidly where it is (a patient)")
+    diagnostics_period: float = param(
+        1.0, 0.05, 60.0, "period of /diagnostics", "s", read_only=True
+    )
+
+
+class SimNode(Node):
+    """The simulated rig behind ``joint_state`` / ``pressure_command``."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
+        self.params = params = Params(self)
+        self.cfg: SimNodeConfig = params.declare("", SimNodeConfig(), key="node")
+        path = self.cfg.rig_file or share_file(RIG_FILE)
+        base = RigParams.load(path) if path else RigParams()
+        rig_params = params.declare("", base, key="rig", read_only=True)
+        params.start()
+        self.rig = SimRig(rig_params)
+        self._apply_disturbance()
+        self.dt = rig_params.dt
+        self.steady = steady_clock()
+        self.latency_us = Window()
+        self.commands = 0
+        self.rejected = 0
+        self.periods = 0
+        self.late = 0
+        self.steps = 0
+
+        self._sample = JointState(name=[self.cfg.joint_name])
+        self._truth = JointState(name=list(TRUE_FIELDS))
+        self.pub_sample = self.create_publisher(JointState, "joint_state", SAMPLE_PUB)
+        self.pub_truth = self.create_publisher(JointState, "~/true_state", SAMPLE_PUB)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", EVENT_QOS)
+        self.create_subscription(FluidPressure, "pressure_command", self._on_command, SAMPLE_SUB)
+        self.create_timer(self.cfg.diagnostics_period, self._publish_diagnostics,
+                          clock=self.steady)
+        if self.cfg.lockstep:
+            self.pub_clock = self.create_publisher(Clock, "/clock", SAMPLE_PUB)
+            self._pending = from_sec(self.rig.t)
+            self.create_timer(self.cfg.resend_period, self._resend, clock=self.steady)
+            self._publish()
+        else:
+            self._t0 = self._now_steady()
+            self._k = 0
+            self.create_timer(self.dt, self._tick, clock=self.steady)
+        mode = "lockstep" if self.cfg.lockstep else f"real time at {1.0 / self.dt:.0f} Hz"
+        self.get_logger().info(f"rig {rig_params.name} ({path or 'defaults'}), {mode}")
+
+    def _now_steady(self) -> float:
+        return self.steady.now().nanoseconds * 1e-9
+
+    def _apply_disturbance(self) -> None:
+        self.rig.external_force = self.cfg.external_force
+        self.rig.hold = self.cfg.hold
+
+    def _take_params(self) -> None:
+        changed = self.params.take()
+        if "node" in changed:
+            self.cfg = changed["node"]
+            self._apply_disturbance()
+
+    def _publish(self) -> None:
+        """Publish the current sample (and, in lockstep, the clock first)."""
+        rig = self.rig
+        if self.cfg.lockstep:
+            stamp = self._pending
+            self.pub_clock.publish(Clock(clock=stamp))
+        else:
+            stamp = self.get_clock().now().to_msg()
+        msg = self._sample
+        msg.header.stamp = stamp
+        msg.position = [rig.sample()]
+        self.pub_sample.publish(msg)
+        truth = self._truth
+        truth.header.stamp = stamp
+        truth.position = [rig.x, rig.v, rig.p_valve, rig.p_command, rig.t]
+        self.pub_truth.publish(truth)
+
+    def _step(self) -> None:
+        self.rig.step()
+        self.steps += 1
+
+    def _tick(self) -> None:
+        """Real time: advance the rig to wall time and publish one fresh sample."""
+        self._take_params()
+        now = self._now_steady()
+        due = int((now - self._t0) / self.dt)
+        if due - self._k > MAX_CATCH_UP:  # stalled (debugger, overload): resynchronise
+            self.late += due - self._k - MAX_CATCH_UP
+            self.periods += due - self._k - MAX_CATCH_UP
+            self._k = due - MAX_CATCH_UP
+        while self._k < due:
+            self._k += 1
+            self.periods += 1
+            if now - (self._t0 + self._k * self.dt) > self.dt:
+                self.late += 1
+            self._step()
+        self._publish()
+
+    def _on_command(self, msg: FluidPressure) -> None:
+        """Apply a pressure command; in lockstep, an answer to the pending sample steps the rig."""
+        u = msg.fluid_pressure
+        if not math.isfinite(u):
+            self.rejected += 1
+            return
+        self.rig.command(u)
+        self.commands += 1
+        if not self.cfg.lockstep:
+            lat = self.get_clock().now().nanoseconds * 1e-9 - to_sec(msg.header.stamp)
+            self.latency_us.add(lat * 1e6)
+            return
+        if msg.header.stamp == self._pending:
+            self._take_params()
+            self._step()
+            self._pending = from_sec(self.rig.t)
+            self._publish()
+
+    def _resend(self) -> None:
+        """Lockstep: publish the pending sample again (lost message, late subscriber)."""
+        self._publish()
+
+    def _publish_diagnostics(self) -> None:
+        values = {
+            "mode": "lockstep" if self.cfg.lockstep else "real time",
+            "sim_time_s": f"{self.rig.t:.3f}",
+            "steps": str(self.steps),
+            "commands": str(self.commands),
+            "rejected_commands": str(self.rejected),
+            "late_periods": str(self.late),
+            "late_fraction": f"{self.late / self.periods:.5f}" if self.periods else "0",
+            "command_latency_p50_us": f"{self.latency_us.percentile(50):.1f}",
+            "command_latency_p99_us": f"{self.latency_us.percentile(99):.1f}",
+        }
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name=f"{self.get_fully_qualified_name()}: simulated rig",
+            message=values["mode"],
+            hardware_id=self.cfg.joint_name,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def main(args: Optional[Sequence[str]] = None) -> int:
+    """Console script ``sim`` (``ros2 run pma_epsmc sim``)."""
+    return main_for(SimNode, args)

@@ -1,0 +1,272 @@
+"""Safety of the loop, in plain Python: a person is attached to the muscle.
+
+Everything the controller node does before a sample reaches the law and
+after the law's command leaves it lives here, free of ROS and with injected
+time, so it is unit-tested with a fake clock:
+
+- :func:`check_sample`, :func:`check_reference`, :func:`check_stamp`: reject
+  (or clamp) bad input with a reason, counted by the node;
+- :class:`RateLimiter` and :func:`soft_limit`: shape the command;
+- :class:`Supervisor`: the enable / sensor-timeout / e-stop state machine
+  that decides whether the law runs and what the valve gets otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+from .reference import RefSample
+from .spec import param, validate
+
+#: Modes of :class:`Supervisor`, from the most to the least severe.
+ESTOP, TIMEOUT, WAITING, DISABLED, RUNNING = "estop", "timeout", "waiting", "disabled", "running"
+
+#: What the valve gets when the sample stream stops.
+TIMEOUT_ACTIONS = ("vent", "hold")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Limits and fault handling of the controller node (parameters ``safety.*``)."""
+
+    rate_limit: float = param(
+        2.0e7, 1.0e3, 1.0e9, "largest change of the pressure command per second", "Pa/s"
+    )
+    sensor_timeout: float = param(
+        0.02, 1e-3, 10.0, "no fresh joint_state for this long is a sensor fault", "s"
+    )
+    timeout_action: str = param(
+        "vent", choices=TIMEOUT_ACTIONS,
+        description="pressure on a sensor fault: vent to p_min, or hold the last command",
+    )
+    reset_after_timeout: bool = param(
+        False, description="after a sensor fault, also require ~/reset once samples resume"
+    )
+    x_min: float = param(-0.005, -1.0, 1.0, "workspace lower bound (references clamped)", "m")
+    x_max: float = param(0.04, -1.0, 1.0, "workspace upper bound (references clamped)", "m")
+    limit_margin: float = param(
+        0.005, 0.0, 1.0,
+        "beyond the workspace by this much the command may only move back toward it", "m",
+    )
+    y_min: float = param(-0.01, -1.0, 1.0, "lowest plausible sensor sample (else rejected)", "m")
+    y_max: float = param(0.16, -1.0, 1.0, "highest plausible sensor sample (else rejected)", "m")
+    v_max: float = param(0.5, 0.0, 100.0, "largest reference speed (clamped)", "m/s")
+    a_max: float = param(50.0, 0.0, 1e5, "largest reference acceleration (clamped)", "m/s^2")
+    max_stamp_age: float = param(
+        0.5, 0.0, 1e3, "samples stamped longer ago than this are rejected", "s"
+    )
+    max_stamp_lead: float = param(
+        0.05, 0.0, 1e3, "samples stamped further in the future than this are rejected", "s"
+    )
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if not self.x_min < self.x_max:
+            raise ValueError("SafetyConfig: x_min must be below x_max")
+        if not self.y_min < self.y_max:
+            raise ValueError("SafetyConfig: y_min must be below y_max")
+
+
+def _finite(*values: float) -> bool:
+    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+
+
+def check_sample(cfg: SafetyConfig, y: float) -> Optional[str]:
+    """Why the position sample ``y`` [m] must not reach the law, or None."""
+    if not _finite(y):
+        return "non-finite sample"
+    if not cfg.y_min <= y <= cfg.y_max:
+        return "sample out of range"
+    return None
+
+
+def check_stamp(
+    cfg: SafetyConfig, stamp: float, now: float, last: Optional[float]
+) -> Optional[str]:
+    """Why a sample stamped ``stamp`` [s] at clock time ``now`` is unusable, or None.
+
+    ``last`` is the stamp of the last accepted sample: time must move forward.
+    """
+    if not _finite(stamp):
+        return "non-finite stamp"
+    if stamp < now - cfg.max_stamp_age:
+        return "stamp in the past"
+    if stamp > now + cfg.max_stamp_lead:
+        return "stamp in the future"
+    if last is not None and stamp <= last:
+        return "stamp not increasing"
+    return None
+
+
+def check_reference(cfg: SafetyConfig, ref: RefSample) -> tuple[Optional[RefSample], str]:
+    """Return ``(usable reference or None, note)``.
+
+    Non-finite values reject the reference (None, reason); a position outside
+    the workspace or derivatives above the limits are clamped (sample, note);
+    a good reference gives ``(ref, "")``.
+    """
+    if not _finite(*ref):
+        return None, "non-finite reference"
+    x = min(max(ref.x, cfg.x_min), cfg.x_max)
+    v = min(max(ref.v, -cfg.v_max), cfg.v_max)
+    a = min(max(ref.a, -cfg.a_max), cfg.a_max)
+    if x != ref.x:
+        # On the workspace boundary the reference is at rest there.
+        return RefSample(x, 0.0, 0.0), "reference outside workspace"
+    if (v, a) != (ref.v, ref.a):
+        return RefSample(x, v, a), "reference derivative clamped"
+    return ref, ""
+
+
+def soft_limit(cfg: SafetyConfig, y: float, u: float, applied: float) -> float:
+    """Keep the command from driving the joint further past the workspace.
+
+    Pressure contracts the muscle (x grows with pressure), so beyond the
+    upper limit the command may not rise above the applied one, and below
+    the lower limit it may not fall below it.
+    """
+    if y > cfg.x_max + cfg.limit_margin and u > applied:
+        return applied
+    if y < cfg.x_min - cfg.limit_margin and u < applied:
+        return applied
+    return u
+
+
+class RateLimiter:
+    """Limit how fast a command may change: ``|u_k - u_{k-1}| <= rate dt``."""
+
+    def __init__(self, rate: float, value: float) -> None:
+        self.rate = rate
+        self.value = value
+
+    def reset(self, value: float) -> None:
+        """Jump to ``value`` (e-stop venting, start-up)."""
+        self.value = value
+
+    def step(self, target: float, dt: float) -> float:
+        """Move toward ``target`` by at most ``rate dt``; return the new value."""
+        d = self.rate * max(dt, 0.0)
+        u = self.value
+        self.value = target if abs(target - u) <= d else (u + d if target > u else u - d)
+        return self.value
+
+
+class Supervisor:
+    """Enable, sensor-timeout and e-stop state machine (time injected, no clock of its own).
+
+    Modes (most severe first): ``estop`` (latched until :meth:`reset`),
+    ``timeout`` (no fresh sample for ``sensor_timeout``; with
+    ``reset_after_timeout`` also latched until :meth:`reset`), ``waiting``
+    (no sample yet since start), ``disabled``, ``running`` (the law drives
+    the valve).  :meth:`command` turns the law's output, or the safe pressure
+    when the law does not run, into what the valve gets.
+    """
+
+    def __init__(
+        self, cfg: SafetyConfig, p_min: float, p_max: float, enabled: bool = True
+    ) -> None:
+        self.cfg = cfg
+        self.p_min, self.p_max = p_min, p_max
+        self.enabled = enabled
+        self.estopped = False
+        self.timeout_latched = False
+        self.last_sample: Optional[float] = None
+        self.timeouts = 0
+        self.limiter = RateLimiter(cfg.rate_limit, p_min)
+        self._last_mode = WAITING
+        self._running = False
+
+    def configure(self, cfg: SafetyConfig, p_min: float, p_max: float) -> None:
+        """Take new limits between two samples (live parameter change)."""
+        self.cfg = cfg
+        self.p_min, self.p_max = p_min, p_max
+        self.limiter.rate = cfg.rate_limit
+
+    @property
+    def applied(self) -> float:
+        """The last command handed to the valve [Pa]."""
+        return self.limiter.value
+
+    def mode(self, now: float) -> str:
+        """The current mode at clock time ``now`` [s] (no side effects)."""
+        if self.estopped:
+            return ESTOP
+        if self.last_sample is None:
+            return WAITING
+        if self.timeout_latched or now - self.last_sample > self.cfg.sensor_timeout:
+            return TIMEOUT
+        return RUNNING if self.enabled else DISABLED
+
+    def check(self, now: float) -> str:
+        """Advance the state machine to ``now`` (the watchdog calls it); return the mode.
+
+        Entering ``timeout`` counts a fault in :attr:`timeouts` and, with
+        ``reset_after_timeout``, latches it.
+        """
+        mode = self.mode(now)
+        if mode == TIMEOUT and self._last_mode != TIMEOUT:
+            self.timeouts += 1
+            if self.cfg.reset_after_timeout:
+                self.timeout_latched = True
+        if mode != RUNNING:
+            self._running = False
+        self._last_mode = mode
+        return mode
+
+    def sample(self, now: float) -> bool:
+        """Note a fresh, accepted sample at ``now``; return True if the law must (re)start.
+
+        A restart (bumpless reset of the law from the measured position and
+        the applied command) is due whenever the mode becomes ``running``.
+        """
+        self.check(now)  # a gap since the last sample is a timeout, even unwatched
+        self.last_sample = now
+        running = self.check(now) == RUNNING
+        restart = running and not self._running
+        self._running = running
+        return restart
+
+    def enable(self, on: bool) -> str:
+        """Enable or disable the law; return why not, or ``""`` if done."""
+        if on and self.estopped:
+            return "e-stop latched: call reset first"
+        self.enabled = on
+        if not on:
+            self._running = False
+        return ""
+
+    def estop(self) -> None:
+        """Vent now and latch until :meth:`reset`."""
+        self.estopped = True
+        self._running = False
+        self.limiter.reset(self.p_min)
+
+    def reset(self) -> None:
+        """Clear the e-stop and sensor-fault latches (the stream must still be fresh)."""
+        self.estopped = False
+        self.timeout_latched = False
+
+    def command(self, now: float, u_law: Optional[float], y: Optional[float], dt: float) -> float:
+        """What the valve gets at ``now``; ``u_law`` is None when the law did not run.
+
+        Running: the law's command, soft-limited at the workspace, clamped to
+        [p_min, p_max] and rate-limited.  E-stop, waiting, and a sensor fault
+        with ``vent``: p_min at once.  A fault with ``hold``: the applied
+        command.  Disabled: a rate-limited return to p_min.
+        """
+        mode = self.mode(now)
+        lim = self.limiter
+        if mode == RUNNING and u_law is not None:
+            u = u_law if y is None else soft_limit(self.cfg, y, u_law, lim.value)
+            u = min(max(u, self.p_min), self.p_max)
+            return lim.step(u, dt)
+        if mode == DISABLED:
+            return lim.step(self.p_min, dt)
+        if mode == TIMEOUT and self.cfg.timeout_action == "hold":
+            return lim.value
+        if mode == RUNNING:  # running but the law produced nothing: hold
+            return lim.value
+        lim.reset(self.p_min)
+        return self.p_min

@@ -1,0 +1,235 @@
+"""References that arrive as messages, turned into smooth ``RefSample`` streams.
+
+Two ways a set-point reaches the controller (plain Python, no ROS):
+
+- :class:`Trajectory`: a whole time-parameterised trajectory (knot times and
+  positions, optionally velocities and accelerations), interpolated by
+  quintic Hermite segments when accelerations are given, cubic Hermite when
+  velocities are, and a natural cubic spline (C2) from positions alone.
+- :class:`SetpointStream`: single set-points arriving at any rate.  Given
+  velocities (and accelerations) are used exactly and extrapolated to each
+  control sample; positions alone are smoothed by an integrator-chain
+  observer (:class:`~pma_epsmc.estimators.ChainObserver`), which gives
+  consistent velocity and acceleration without differentiating noise.
+"""
+
+from __future__ import annotations
+
+import bisect
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .estimators import ChainObserver
+from .reference import RefSample
+
+
+def _natural_spline_slopes(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Knot velocities of the natural cubic spline through ``(t, x)`` (Thomas algorithm)."""
+    n = len(t)
+    h = np.diff(t)
+    d = np.diff(x) / h
+    # Tridiagonal system in the knot slopes m (C2 continuity, natural ends).
+    lower = np.zeros(n)
+    diag = np.zeros(n)
+    upper = np.zeros(n)
+    rhs = np.zeros(n)
+    diag[0], upper[0], rhs[0] = 2.0, 1.0, 3.0 * d[0]
+    diag[-1], lower[-1], rhs[-1] = 2.0, 1.0, 3.0 * d[-1]
+    for i in range(1, n - 1):
+        lower[i] = h[i]
+        diag[i] = 2.0 * (h[i - 1] + h[i])
+        upper[i] = h[i - 1]
+        rhs[i] = 3.0 * (h[i] * d[i - 1] + h[i - 1] * d[i])
+    for i in range(1, n):
+        w = lower[i] / diag[i - 1]
+        diag[i] -= w * upper[i - 1]
+        rhs[i] -= w * rhs[i - 1]
+    m = np.zeros(n)
+    m[-1] = rhs[-1] / diag[-1]
+    for i in range(n - 2, -1, -1):
+        m[i] = (rhs[i] - upper[i] * m[i + 1]) / diag[i]
+    return m
+
+
+class Trajectory:
+    """Smooth interpolation of a time-parameterised single-joint trajectory.
+
+    Before the first knot the trajectory holds its first position, after the
+    last knot its last position (both at rest).
+
+    Parameters
+    ----------
+    times:
+        Strictly increasing knot times [s] (absolute, on the caller's clock).
+    positions:
+        Knot positions [m].
+    velocities, accelerations:
+        Knot derivatives [m/s], [m/s^2], or None where the message omits them.
+    """
+
+    def __init__(
+        self,
+        times: Sequence[float],
+        positions: Sequence[float],
+        velocities: Optional[Sequence[float]] = None,
+        accelerations: Optional[Sequence[float]] = None,
+    ) -> None:
+        t = np.asarray(times, float)
+        x = np.asarray(positions, float)
+        if t.ndim != 1 or t.size == 0 or x.shape != t.shape:
+            raise ValueError("times and positions must be non-empty and of the same length")
+        for name, arr in (("velocities", velocities), ("accelerations", accelerations)):
+            if arr is not None and len(arr) != t.size:
+                raise ValueError(f"{name} must have one value per knot")
+        if accelerations is not None and velocities is None:
+            raise ValueError("accelerations need velocities")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+            raise ValueError("non-finite knot time or position")
+        if t.size > 1 and not np.all(np.diff(t) > 0.0):
+            raise ValueError("knot times must be strictly increasing")
+        if velocities is not None:
+            v = np.asarray(velocities, float)
+        elif t.size > 1:
+            v = _natural_spline_slopes(t, x)
+        else:
+            v = np.zeros(1)
+        a = np.asarray(accelerations, float) if accelerations is not None else None
+        if not np.all(np.isfinite(v)) or (a is not None and not np.all(np.isfinite(a))):
+            raise ValueError("non-finite knot velocity or acceleration")
+        self.quintic = a is not None
+        self.t = t.tolist()
+        self._coeffs = self._segments(t, x, v, a)
+        self._x0, self._x1 = float(x[0]), float(x[-1])
+        self._k = 0
+
+    @property
+    def start(self) -> float:
+        """Time of the first knot [s]."""
+        return self.t[0]
+
+    @property
+    def end(self) -> float:
+        """Time of the last knot [s]."""
+        return self.t[-1]
+
+    @staticmethod
+    def _segments(
+        t: np.ndarray, x: np.ndarray, v: np.ndarray, a: Optional[np.ndarray]
+    ) -> list[tuple[float, ...]]:
+        """Polynomial coefficients ``c0..c5`` in ``s = t - t_k`` for every segment."""
+        out = []
+        for k in range(len(t) - 1):
+            h = t[k + 1] - t[k]
+            x0, x1, v0, v1 = x[k], x[k + 1], v[k], v[k + 1]
+            a0, a1 = (a[k], a[k + 1]) if a is not None else (0.0, 0.0)
+            if a is None:  # cubic Hermite
+                c2 = (3.0 * (x1 - x0) / h - 2.0 * v0 - v1) / h
+                c3 = (2.0 * (x0 - x1) / h + v0 + v1) / (h * h)
+                out.append((x0, v0, c2, c3, 0.0, 0.0))
+                continue
+            # quintic Hermite: match x, v, a at both ends
+            dx = x1 - x0 - v0 * h - 0.5 * a0 * h * h
+            dv = v1 - v0 - a0 * h
+            da = a1 - a0
+            c3 = (10.0 * dx - 4.0 * dv * h + 0.5 * da * h * h) / h**3
+            c4 = (-15.0 * dx + 7.0 * dv * h - da * h * h) / h**4
+            c5 = (6.0 * dx - 3.0 * dv * h + 0.5 * da * h * h) / h**5
+            out.append((x0, v0, 0.5 * a0, c3, c4, c5))
+        return out
+
+    def __call__(self, t: float) -> RefSample:
+        """Return position, velocity and acceleration at time ``t`` [s]."""
+        times = self.t
+        if t <= times[0]:
+            return RefSample(self._x0)
+        if t >= times[-1]:
+            return RefSample(self._x1)
+        k = self._k
+        if not times[k] <= t < times[k + 1]:  # samples usually move on by one segment
+            k = bisect.bisect_right(times, t) - 1
+            self._k = k
+        s = t - times[k]
+        c0, c1, c2, c3, c4, c5 = self._coeffs[k]
+        x = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
+        v = c1 + s * (2.0 * c2 + s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5)))
+        acc = 2.0 * c2 + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5))
+        return RefSample(x, v, acc)
+
+
+class SetpointStream:
+    """A reference from set-points that arrive one at a time, at any rate.
+
+    Parameters
+    ----------
+    bandwidth_hz:
+        Bandwidth of the smoothing observer for position-only set-points.
+    dt:
+        Control period [s] (how often :meth:`sample` is called).
+    horizon:
+        Longest extrapolation of a set-point with derivatives [s]; beyond it
+        the set-point is held where the extrapolation stopped.
+    """
+
+    def __init__(self, bandwidth_hz: float, dt: float, horizon: float = 0.1) -> None:
+        self.observer = ChainObserver(3, bandwidth_hz, dt)
+        self.horizon = horizon
+        self._t: Optional[float] = None
+        self._point = RefSample(0.0)
+        self._exact = False
+        self._last_v: Optional[tuple[float, float]] = None
+        self._started = False
+
+    def reset(self, x: float) -> None:
+        """Start at rest at ``x`` (e.g. the measured position when enabled)."""
+        self.observer.reset([x, 0.0, 0.0])
+        self._point = RefSample(x)
+        self._t = None
+        self._exact = False
+        self._last_v = None
+        self._started = True
+
+    @property
+    def started(self) -> bool:
+        """Whether :meth:`reset` or :meth:`push` has given a starting point."""
+        return self._started
+
+    def push(
+        self, t: float, x: float, v: Optional[float] = None, a: Optional[float] = None
+    ) -> None:
+        """Take the set-point ``x`` [m] received at ``t`` [s], with derivatives if given.
+
+        A missing acceleration next to a given velocity is the difference of
+        the last two velocities over their arrival times.
+        """
+        if not self._started:
+            self.reset(x)
+        if v is None:
+            self._exact = False
+            self._last_v = None
+            self._point = RefSample(x)
+        else:
+            if a is None:
+                prev = self._last_v
+                a = (v - prev[1]) / (t - prev[0]) if prev and t > prev[0] else 0.0
+            self._last_v = (t, v)
+            self._exact = True
+            self._point = RefSample(x, v, a)
+            # keep the observer on the exact stream so a switch to positions is smooth
+            self.observer.reset([x, v, a])
+        self._t = t
+
+    def sample(self, t: float) -> RefSample:
+        """The reference at control sample time ``t`` [s] (call once per period)."""
+        p = self._point
+        if self._exact and self._t is not None:
+            s = t - self._t
+            if s <= 0.0:
+                return p
+            if s < self.horizon:
+                return RefSample(p.x + s * (p.v + 0.5 * s * p.a), p.v + s * p.a, p.a)
+            s = self.horizon  # the stream stopped: hold where extrapolation ended
+            return RefSample(p.x + s * (p.v + 0.5 * s * p.a))
+        z = self.observer.update(p.x)
+        return RefSample(float(z[0]), float(z[1]), float(z[2]))
+

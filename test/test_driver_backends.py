@@ -1,0 +1,296 @@
+"""DAQ backends: the real missing-library/-package/-device errors, and the data paths at
+each library's boundary against fakes that are named as such."""
+
+import ctypes
+import ctypes.util
+import importlib.util
+import os
+import tty
+import types
+
+import pytest
+
+from pma_epsmc.driver.backend import BackendError, BackendUnavailable
+from pma_epsmc.driver.chain import ValveLimits
+from pma_epsmc.driver.comedi import ComediBackend, ComediParams, ComediRange, load_library
+from pma_epsmc.driver.config import DriverParams, make_backend
+from pma_epsmc.driver.emulator import EmulatedBackend
+from pma_epsmc.driver.nidaqmx_backend import NidaqmxBackend, NidaqmxParams
+from pma_epsmc.driver.serial_backend import SerialBackend, SerialParams
+
+HAVE_LIBCOMEDI = ctypes.util.find_library("comedi") is not None
+HAVE_NIDAQMX = importlib.util.find_spec("nidaqmx") is not None
+
+
+# --- comedi: real library -------------------------------------------------------------
+
+
+def test_comedi_missing_library_is_a_clear_error():
+    with pytest.raises(BackendUnavailable, match="libcomedi0"):
+        load_library("libcomedi-not-installed.so.0")
+
+
+@pytest.mark.skipif(HAVE_LIBCOMEDI, reason="libcomedi is installed here")
+def test_comedi_backend_without_libcomedi_is_unavailable():
+    with pytest.raises(BackendUnavailable, match="apt install libcomedi0"):
+        ComediBackend(ComediParams()).open()
+
+
+@pytest.mark.skipif(not HAVE_LIBCOMEDI, reason="libcomedi0 is not installed")
+def test_comedi_missing_device_is_a_clear_error():
+    with pytest.raises(BackendUnavailable, match="ni_pcimio"):
+        ComediBackend(ComediParams(device="/dev/comedi97")).open()
+
+
+# --- comedi: data path against a fake at the library boundary ---------------------------
+
+
+class FakeLibcomedi:
+    """FAKE libcomedi: the bound functions over an AI value and an AO register in memory.
+
+    PCI-6025E shapes: AI subdevice 0 (12 bit, range 1 = +-5 V), AO subdevice 1
+    (12 bit, range 0 = +-10 V).  Only the call signatures the binding uses.
+    """
+
+    RANGES = {(0, 1): (-5.0, 5.0), (1, 0): (-10.0, 10.0)}
+
+    def __init__(self):
+        self.ai_raw = 2048
+        self.ao_writes = []
+        self.fail_reads = False
+        self.closed = False
+        self._ranges = {}
+
+    def comedi_open(self, path):
+        return 1234 if path == b"/dev/comedi0" else None
+
+    def comedi_close(self, handle):
+        self.closed = True
+        return 0
+
+    def comedi_errno(self):
+        return 5
+
+    def comedi_strerror(self, code):
+        return b"fake I/O error"
+
+    def comedi_get_maxdata(self, handle, subd, chan):
+        return 4095
+
+    def comedi_get_range(self, handle, subd, chan, rng):
+        if (subd, rng) not in self.RANGES:
+            return None
+        lo, hi = self.RANGES[(subd, rng)]
+        return self._ranges.setdefault((subd, rng), ctypes.pointer(ComediRange(lo, hi, 0)))
+
+    def comedi_data_read(self, handle, subd, chan, rng, aref, ptr):
+        if self.fail_reads:
+            return -1
+        ptr.contents.value = self.ai_raw
+        return 1
+
+    def comedi_data_write(self, handle, subd, chan, rng, aref, data):
+        self.ao_writes.append(data)
+        return 1
+
+    def comedi_to_phys(self, data, rng, maxdata):
+        r = rng.contents
+        return r.min + (r.max - r.min) * data / maxdata
+
+    def comedi_from_phys(self, volts, rng, maxdata):
+        r = rng.contents
+        return int(round((volts - r.min) / (r.max - r.min) * maxdata))
+
+
+@pytest.fixture
+def fake_comedi():
+    lib = FakeLibcomedi()
+    backend = ComediBackend(ComediParams(), vent_volts=0.0, lib=lib)
+    backend.open()
+    return lib, backend
+
+
+def test_comedi_reads_volts_through_to_phys(fake_comedi):
+    lib, backend = fake_comedi
+    lib.ai_raw = 3071
+    assert backend.read_position_voltage() == pytest.approx(-5.0 + 10.0 * 3071 / 4095)
+
+
+def test_comedi_write_never_rounds_the_valve_up(fake_comedi):
+    lib, backend = fake_comedi
+    backend.write_valve_voltage(2.5)
+    assert backend.dac.volts(lib.ao_writes[-1]) <= 2.5
+
+
+def test_comedi_dac_is_the_ao_range(fake_comedi):
+    _, backend = fake_comedi
+    assert backend.dac.lsb == pytest.approx(20.0 / 4095)
+
+
+def test_comedi_open_vents(fake_comedi):
+    lib, backend = fake_comedi
+    assert backend.dac.volts(lib.ao_writes[0]) == pytest.approx(0.0, abs=backend.dac.lsb)
+
+
+def test_comedi_close_vents_and_closes(fake_comedi):
+    lib, backend = fake_comedi
+    backend.write_valve_voltage(4.0)
+    backend.close()
+    assert lib.closed and abs(backend.dac.volts(lib.ao_writes[-1])) <= backend.dac.lsb
+
+
+def test_comedi_read_failure_is_a_backend_error(fake_comedi):
+    lib, backend = fake_comedi
+    lib.fail_reads = True
+    with pytest.raises(BackendError, match="fake I/O error"):
+        backend.read_position_voltage()
+
+
+def test_comedi_device_that_will_not_open_is_unavailable():
+    with pytest.raises(BackendUnavailable, match="comedi_open"):
+        ComediBackend(ComediParams(device="/dev/comedi3"), lib=FakeLibcomedi()).open()
+
+
+def test_comedi_missing_range_is_an_error():
+    with pytest.raises(BackendError, match="no range"):
+        ComediBackend(ComediParams(ai_range=3), lib=FakeLibcomedi()).open()
+
+
+# --- nidaqmx: real package, and a fake at its API boundary -----------------------------
+
+
+@pytest.mark.skipif(HAVE_NIDAQMX, reason="nidaqmx is installed here")
+def test_nidaqmx_missing_package_is_a_clear_error():
+    with pytest.raises(BackendUnavailable, match="pip install"):
+        NidaqmxBackend(NidaqmxParams()).open()
+
+
+class FakeNidaqmxError(Exception):
+    """FAKE ``nidaqmx.errors.Error``."""
+
+
+def fake_nidaqmx(driver_installed=True):
+    """FAKE ``nidaqmx`` module: Task, channels, constants and errors as the backend uses them."""
+    log = types.SimpleNamespace(ai_value=1.25, ao_written=[], timing=[], late=False, fail=False)
+
+    class Channels:
+        def add_ai_voltage_chan(self, name, min_val, max_val, terminal_config):
+            log.ai = (name, min_val, max_val, terminal_config)
+
+        def add_ao_voltage_chan(self, name, min_val, max_val):
+            log.ao = (name, min_val, max_val)
+            return types.SimpleNamespace(
+                ao_resolution=16.0, ao_dac_rng_low=-10.0, ao_dac_rng_high=10.0
+            )
+
+    class Task:
+        def __init__(self):
+            if not driver_installed:
+                raise FakeNidaqmxError("NI-DAQmx driver not found (FAKE)")
+            self.ai_channels = self.ao_channels = Channels()
+            self.timing = types.SimpleNamespace(
+                cfg_samp_clk_timing=lambda rate, sample_mode: log.timing.append(rate)
+            )
+
+        def start(self):
+            pass
+
+        def read(self):
+            if log.fail:
+                raise FakeNidaqmxError("-200279 FAKE: samples no longer available")
+            return log.ai_value
+
+        def write(self, value):
+            log.ao_written.append(value)
+
+        def wait_for_next_sample_clock(self):
+            return log.late
+
+        def close(self):
+            pass
+
+    constants = types.SimpleNamespace(
+        TerminalConfiguration=types.SimpleNamespace(RSE="RSE", NRSE="NRSE", DIFF="DIFF",
+                                                    DEFAULT="DEFAULT"),
+        AcquisitionType=types.SimpleNamespace(HW_TIMED_SINGLE_POINT="HWTSP"),
+    )
+    module = types.SimpleNamespace(
+        Task=Task, constants=constants, errors=types.SimpleNamespace(Error=FakeNidaqmxError)
+    )
+    return module, log
+
+
+def test_nidaqmx_reads_the_ai_channel():
+    module, log = fake_nidaqmx()
+    backend = NidaqmxBackend(NidaqmxParams(), module=module)
+    backend.open()
+    assert backend.read_position_voltage() == 1.25
+
+
+def test_nidaqmx_writes_a_dac_code_not_above_the_request():
+    module, log = fake_nidaqmx()
+    backend = NidaqmxBackend(NidaqmxParams(), module=module)
+    backend.open()
+    backend.write_valve_voltage(2.0)
+    assert log.ao_written[-1] <= 2.0 and 2.0 - log.ao_written[-1] < backend.dac.lsb
+
+
+def test_nidaqmx_open_vents():
+    module, log = fake_nidaqmx()
+    NidaqmxBackend(NidaqmxParams(), module=module).open()
+    assert log.ao_written == [pytest.approx(0.0, abs=20.0 / 65535)]
+
+
+def test_nidaqmx_hw_timed_configures_the_sample_clock_and_paces():
+    module, log = fake_nidaqmx()
+    backend = NidaqmxBackend(NidaqmxParams(hw_timed=True), period=0.002, module=module)
+    backend.open()
+    assert (log.timing, backend.paced) == ([500.0], True)
+
+
+def test_nidaqmx_without_the_driver_is_unavailable():
+    module, _ = fake_nidaqmx(driver_installed=False)
+    with pytest.raises(BackendUnavailable, match="driver not found"):
+        NidaqmxBackend(NidaqmxParams(), module=module).open()
+
+
+def test_nidaqmx_read_error_is_a_backend_error():
+    module, log = fake_nidaqmx()
+    backend = NidaqmxBackend(NidaqmxParams(), module=module)
+    backend.open()
+    log.fail = True
+    with pytest.raises(BackendError, match="-200279"):
+        backend.read_position_voltage()
+
+
+# --- serial: real ports ---------------------------------------------------------------
+
+
+def test_serial_missing_port_is_a_clear_error():
+    with pytest.raises(BackendUnavailable, match="/dev/ttyPMA-none"):
+        SerialBackend(SerialParams(port="/dev/ttyPMA-none")).open()
+
+
+def test_serial_port_that_never_answers_is_unavailable():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        with pytest.raises(BackendUnavailable, match="no answer to HELLO"):
+            SerialBackend(SerialParams(open_timeout=0.1), port=os.ttyname(slave)).open()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@pytest.mark.parametrize(
+    "name, cls",
+    [("serial", SerialBackend), ("emulated", EmulatedBackend), ("comedi", ComediBackend),
+     ("nidaqmx", NidaqmxBackend)],
+)
+def test_make_backend_builds_the_named_backend(name, cls):
+    assert type(make_backend(DriverParams(backend=name))) is cls
+
+
+def test_driver_params_reject_limits_outside_the_valve():
+    with pytest.raises(ValueError):
+        DriverParams(limits=ValveLimits(p_min=1e3))

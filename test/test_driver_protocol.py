@@ -1,0 +1,165 @@
+"""The serial rig's protocol: framing, CRC, resynchronisation, and the firmware's state machine."""
+
+import pytest
+
+from pma_epsmc.driver import protocol as P
+from pma_epsmc.driver.emulator import DAC, VENT_CODE, Firmware
+from pma_epsmc.rig import SimRig
+
+
+def sample_frame(seq=1):
+    return P.encode(P.Type.SAMPLE, seq, P.pack(P.Sample(10, 2000, 7, 1, 3, 0)))
+
+
+def test_crc_matches_the_ccitt_false_check_value():
+    assert P.crc16(b"123456789") == 0x29B1
+
+
+def test_frame_round_trips():
+    frames = P.Decoder().feed(sample_frame(42))
+    assert frames == [P.Frame(P.Type.SAMPLE, 42, P.pack(P.Sample(10, 2000, 7, 1, 3, 0)))]
+
+
+def test_sample_payload_round_trips():
+    s = P.Sample(123456, 65535, 4095, 3, 65000, 9)
+    assert P.unpack(P.Sample, P.pack(s)) == s
+
+
+def test_info_payload_round_trips():
+    i = P.Info(1, 16, 12, 0, 5_000_000, -10_000_000, 10_000_000, 1000, 100)
+    assert P.unpack(P.Info, P.pack(i)) == i
+
+
+def test_wrong_payload_length_is_an_error():
+    with pytest.raises(ValueError):
+        P.unpack(P.Sample, b"\x00\x01")
+
+
+def test_frame_split_across_reads_is_decoded():
+    d = P.Decoder()
+    f = sample_frame()
+    assert d.feed(f[:3]) == [] and len(d.feed(f[3:])) == 1
+
+
+def test_garbage_before_a_frame_is_skipped_and_counted():
+    d = P.Decoder()
+    frames = d.feed(b"\x00\xa5\x13\x37" + sample_frame())
+    assert (len(frames), d.garbage) == (1, 4)
+
+
+def test_crc_error_drops_the_frame_and_counts():
+    d = P.Decoder()
+    bad = bytearray(sample_frame())
+    bad[-1] ^= 0xFF
+    frames = d.feed(bytes(bad) + sample_frame(2))
+    assert ([f.seq for f in frames], d.bad_frames) == ([2], 1)
+
+
+def test_impossible_length_is_a_bad_frame():
+    d = P.Decoder()
+    d.feed(P.SYNC + bytes([P.Type.SAMPLE, 0, 0, 200]) + sample_frame())
+    assert d.bad_frames == 1
+
+
+def test_oversized_payload_cannot_be_encoded():
+    with pytest.raises(ValueError):
+        P.encode(P.Type.SAMPLE, 0, bytes(P.MAX_PAYLOAD + 1))
+
+
+class Host:
+    """The host side of a conversation with :class:`Firmware`, in one process."""
+
+    def __init__(self, timeout_ms=100):
+        self.fw = Firmware(SimRig(), timeout_ms)
+        self.decoder = P.Decoder()
+        self.seq = 0
+        self.t = 0.0
+
+    def send(self, ftype, payload=b""):
+        self.seq += 1
+        return self.decoder.feed(self.fw.receive(P.encode(ftype, self.seq, payload), self.t))
+
+    def tick(self, dt=0.001):
+        self.t += dt
+        (frame,) = self.decoder.feed(self.fw.tick(self.t))
+        return P.unpack(P.Sample, frame.payload)
+
+
+def test_hello_answers_info():
+    (frame,) = Host().send(P.Type.HELLO)
+    assert P.unpack(P.Info, frame.payload).version == P.VERSION
+
+
+def test_command_before_arm_is_refused():
+    (frame,) = Host().send(P.Type.COMMAND, P.pack_u16(2000))
+    assert P.unpack(P.Nak, frame.payload).reason == P.NakReason.NOT_ARMED
+
+
+def test_armed_command_reaches_the_valve():
+    h = Host()
+    h.send(P.Type.ARM, P.pack_u16(100))
+    h.send(P.Type.COMMAND, P.pack_u16(2000))
+    assert h.tick().dac == 2000
+
+
+def test_sample_acknowledges_the_last_host_frame():
+    h = Host()
+    h.send(P.Type.HEARTBEAT)
+    assert h.tick().ack_seq == h.seq
+
+
+def test_command_is_capped_at_the_dac_range():
+    h = Host()
+    h.send(P.Type.ARM, P.pack_u16(100))
+    h.send(P.Type.COMMAND, P.pack_u16(0xFFFF))
+    assert h.tick().dac == DAC.maxcode
+
+
+def test_silence_past_the_timeout_vents_and_flags():
+    h = Host()
+    h.send(P.Type.ARM, P.pack_u16(20))
+    h.send(P.Type.COMMAND, P.pack_u16(3000))
+    for _ in range(25):
+        s = h.tick()
+    assert (s.dac, s.flags) == (VENT_CODE, P.Flag.TIMEOUT)
+
+
+def test_traffic_within_the_timeout_keeps_the_valve():
+    h = Host()
+    h.send(P.Type.ARM, P.pack_u16(20))
+    h.send(P.Type.COMMAND, P.pack_u16(3000))
+    for k in range(60):
+        if k % 10 == 0:
+            h.send(P.Type.HEARTBEAT)
+        s = h.tick()
+    assert (s.dac, s.flags) == (3000, P.Flag.ARMED)
+
+
+def test_vent_disarms():
+    h = Host()
+    h.send(P.Type.ARM, P.pack_u16(100))
+    h.send(P.Type.COMMAND, P.pack_u16(3000))
+    h.send(P.Type.VENT)
+    s = h.tick()
+    assert (s.dac, s.flags) == (VENT_CODE, 0)
+
+
+def test_arm_grants_at_most_the_firmware_timeout():
+    h = Host(timeout_ms=50)
+    h.send(P.Type.ARM, P.pack_u16(5000))
+    assert h.fw.timeout == pytest.approx(0.05)
+
+
+def test_corrupt_host_frames_are_reported_in_samples():
+    h = Host()
+    bad = bytearray(P.encode(P.Type.HEARTBEAT, 1))
+    bad[-2] ^= 0x55
+    h.fw.receive(bytes(bad), 0.0)
+    assert h.tick().rx_errors == 1
+
+
+def test_sensor_volts_follow_the_rig_position():
+    h = Host()
+    s = h.tick()
+    volts = s.adc * 5.0 / 0xFFFF
+    assert volts == pytest.approx(0.5 + h.fw.rig.x / 0.03, abs=0.01)
