@@ -1,4 +1,5 @@
-"""Speed of the simulated rig, and scipy's ``solve_ivp`` on the same 20 s run.
+"""
+Speed of the simulated rig, and scipy's ``solve_ivp`` on the same 20 s run.
 
 Prints the cost of one 1 kHz period (``sample`` + ``command`` + ``step``), the
 time of a 20 s run, and, for the same run (the valve's applied commands, same

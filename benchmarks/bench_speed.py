@@ -1,4 +1,5 @@
-"""Speed of the control laws and the closed loop, in pure Python.
+"""
+Speed of the control laws and the closed loop, in pure Python.
 
 Prints the median cost of one ``update`` of each law (the reference sample
 built beforehand, as the nodes do), the wall time of one 20 s closed-loop run

@@ -1,4 +1,5 @@
-"""``pma-epsmc bench``: the paper's Tables 2 and 3 on the simulated rig, and more.
+"""
+``pma-epsmc bench``: the paper's Tables 2 and 3 on the simulated rig, and more.
 
 - Table 2: the five controllers on the nominal rig, the paper's reference, from rest.
 - Table 3: every controller with 0.5, 1.0 and 1.5 kg loads (the paper shows EPSMC only).
@@ -48,7 +49,8 @@ PAPER_TABLE3 = {0.5: (1.2e-3, 3.6e-4), 1.0: (1.6e-3, 3.8e-4), 1.5: (2.2e-3, 4.2e
 
 
 def physical_model(rig: RigParams) -> PmaModel:
-    """The paper's model filled with the muscle's own published coefficients.
+    """
+    Return the paper's model filled with the muscle's own published coefficients.
 
     Below the 314 kPa stiffness break and 372 kPa damping break the published
     fit is exactly eq. 2-5; used only to show that cancelling the 0.3 kg
@@ -83,7 +85,7 @@ class Bench:
         return trace
 
     def table2(self) -> dict[str, dict[str, float]]:
-        """The five controllers on the nominal rig."""
+        """Run the five controllers on the nominal rig."""
         return {n: tracking_metrics(self._run(f"nominal/{n}", n, self.rig), self.t_steady)
                 for n in self.names}
 
@@ -122,7 +124,7 @@ def _mm(value: float) -> str:
 
 
 def format_report(results: dict[str, Any], names: list[str]) -> str:
-    """The tables as text, beside the paper's hardware numbers."""
+    """Format the tables as text, beside the paper's hardware numbers."""
     lines = ["Table 2 - nominal rig, steady window t >= 1/f (mm; paper's hardware in brackets)",
              f"{'':8s} {'MaxERROR':>8s} {'InteERR':>8s} {'chatter':>8s} "
              f"{'Max(all)':>8s}   paper Max / Inte"]

@@ -1,4 +1,5 @@
-"""The ``pma-epsmc`` command: one subcommand per job.
+"""
+The ``pma-epsmc`` command: one subcommand per job.
 
 Each subcommand lives in its own module exposing ``configure(parser)`` and
 ``run(args) -> int``; this file only wires them together, importing a module

@@ -1,4 +1,5 @@
-"""Closed-loop runs of a controller on a simulated rig, as on the real one.
+"""
+Closed-loop runs of a controller on a simulated rig, as on the real one.
 
 The controller only ever sees the rig's measured sample and sends a pressure
 command; the true state is recorded for the metrics alone.
@@ -35,7 +36,7 @@ class Trace:
     dt: float
 
     def window(self, t_start: float, t_end: float = np.inf) -> "Trace":
-        """The part of the run with ``t_start <= t < t_end``."""
+        """Return the part of the run with ``t_start <= t < t_end``."""
         keep = (self.t >= t_start - 1e-12) & (self.t < t_end - 1e-12)
         return Trace(
             **{k: v[keep] for k, v in self.__dict__.items() if isinstance(v, np.ndarray)},
@@ -50,7 +51,8 @@ def run(
     duration: float,
     event: Optional[Event] = None,
 ) -> Trace:
-    """Run ``controller`` on ``rig`` tracking ``reference`` for ``duration`` seconds.
+    """
+    Run ``controller`` on ``rig`` tracking ``reference`` for ``duration`` seconds.
 
     The rig is used from its current state; the controller is reset bumplessly
     on the first sample with the pressure the valve currently delivers.

@@ -1,4 +1,5 @@
-"""The shipped configuration: identified model, tuned gains, nominal rig.
+"""
+The shipped configuration: identified model, tuned gains, nominal rig.
 
 All three are ROS parameter files under ``config/`` so the nodes load them
 with ``--params-file`` as they are; the pure core reads them through here.
@@ -24,7 +25,7 @@ PathLike = Union[str, Path]
 
 
 def load_model(path: Optional[PathLike] = None) -> PmaModel:
-    """The controllers' model: ``path``, or the shipped identified model."""
+    """Load the controllers' model: ``path``, or the shipped identified model."""
     return PmaModel.load(path or require_share_file(MODEL_FILE))
 
 

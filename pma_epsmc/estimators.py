@@ -1,4 +1,5 @@
-"""State estimators: position is all the sensor gives, so velocity is estimated.
+"""
+State estimators: position is all the sensor gives, so velocity is estimated.
 
 Both estimators are discrete observers of an integrator chain driven by the
 sampled position, with all poles placed at ``exp(-2 pi bandwidth dt)``: a
@@ -21,7 +22,8 @@ def _pole(bandwidth_hz: float, dt: float) -> float:
 
 
 class VelocityEstimator:
-    """Alpha-beta observer of position and velocity from position samples.
+    """
+    Alpha-beta observer of position and velocity from position samples.
 
     With both poles at ``lam``: ``alpha = 1 - lam^2``, ``beta = (1 - lam)^2``.
     Written out by hand because it runs once per control period.
@@ -50,7 +52,8 @@ class VelocityEstimator:
 
 
 class ChainObserver:
-    """Observer of ``order`` chained integrators: position and its derivatives.
+    """
+    Observer of ``order`` chained integrators: position and its derivatives.
 
     Used to give a smooth velocity and acceleration for set-points that arrive
     as positions only.  Gains come from Ackermann's formula for the

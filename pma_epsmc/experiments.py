@@ -1,4 +1,5 @@
-"""The experiments of the paper (and those it did not run), shared by bench and tune.
+"""
+The experiments of the paper (and those it did not run), shared by bench and tune.
 
 Each experiment is a closed-loop run on a freshly reset simulated rig; the
 metrics are computed on the rig's true position.
@@ -40,7 +41,7 @@ class Recovery:
         return self.t_hold + self.hold_duration
 
     def event(self) -> Event:
-        """The per-period event that holds the rig between grab and release."""
+        """Return the per-period event that holds the rig between grab and release."""
         t0, t1 = self.t_hold, self.t_release
 
         def hold(t: float, rig: SimRig) -> None:
@@ -60,7 +61,7 @@ class Push:
         validate(self)
 
     def event(self) -> Event:
-        """The per-period event that applies the force."""
+        """Return the per-period event that applies the force."""
         force, t_on = self.force, self.t_on
 
         def push(t: float, rig: SimRig) -> None:
@@ -104,7 +105,8 @@ def tracking_metrics(trace: Trace, t_steady: float) -> dict[str, float]:
 
 
 def recovery_metrics(trace: Trace, recovery: Recovery) -> dict[str, float]:
-    """Overshoot past the reference and peak speed after the release.
+    """
+    Overshoot past the reference and peak speed after the release.
 
     Overshoot is how far the joint passes the reference on the far side of
     the error it had at release (0 if it never crosses).

@@ -1,4 +1,5 @@
-"""``pma-epsmc identify``: the controllers' model from a rig's input/output data.
+"""
+``pma-epsmc identify``: the controllers' model from a rig's input/output data.
 
 An open-loop excitation experiment records the *commanded* pressure ``u`` and
 the *measured* position ``y`` only (never a simulator's true state), and a
@@ -73,7 +74,8 @@ class Rig(Protocol):
 
 @dataclass(frozen=True)
 class Excitation:
-    """Open-loop pressure excitation: slow triangle ramps plus a random-phase multisine.
+    """
+    Open-loop pressure excitation: slow triangle ramps plus a random-phase multisine.
 
     The ramps sweep the working range quasi-statically, inflating and
     deflating; the multisine (log-spaced frequencies, seeded random phases)
@@ -188,7 +190,8 @@ class FitReport:
 
 
 def experiment(rig: Rig, excitation: Excitation, progress: Optional[Progress] = None) -> IdData:
-    """Run ``excitation`` open loop on ``rig`` and record command and measurement.
+    """
+    Run ``excitation`` open loop on ``rig`` and record command and measurement.
 
     ``rig`` is anything with the :class:`Rig` API (the simulated rig, or one
     behind the driver node's topics).  The PMA is open-loop stable, so no
@@ -217,7 +220,8 @@ def experiment(rig: Rig, excitation: Excitation, progress: Optional[Progress] = 
 
 
 def lowpass(y: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray:
-    """Zero-phase Gaussian FIR low-pass of ``y``, -3 dB at ``cutoff_hz``.
+    """
+    Zero-phase Gaussian FIR low-pass of ``y``, -3 dB at ``cutoff_hz``.
 
     Returns only the samples whose kernel (4 standard deviations each side)
     lies wholly inside the data, ``(len(y) - len(result)) // 2`` trimmed at
@@ -243,7 +247,8 @@ def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
 
 
 def simulate(model: PmaModel, u: np.ndarray, dt: float, x0: float, v0: float) -> np.ndarray:
-    """Positions of ``model`` at the sample times under the held command ``u``.
+    """
+    Positions of ``model`` at the sample times under the held command ``u``.
 
     ``x[k]`` is the position before ``u[k]`` is applied (as a rig samples).
     RK4 with enough sub-steps for the model's fastest rate; the branch of
@@ -328,7 +333,8 @@ def _model_from_theta(theta: np.ndarray, f1_reference: float) -> PmaModel:
 def fit(
     data: IdData, f1_reference: Optional[float] = None, options: Optional[FitOptions] = None
 ) -> tuple[PmaModel, FitReport]:
-    """Identify the model from ``data``; validate it on the held-out end of the record.
+    """
+    Identify the model from ``data``; validate it on the held-out end of the record.
 
     Parameters
     ----------
@@ -345,6 +351,7 @@ def fit(
     ValueError
         Too little data, or data that do not determine the parameters (e.g.
         constant pressure: the regressors are rank deficient).
+
     """
     opt = options or FitOptions()
     f1 = opt.f1_reference if f1_reference is None else f1_reference

@@ -15,12 +15,12 @@ def _errors(xd: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def max_error(xd: np.ndarray, x: np.ndarray) -> float:
-    """MaxERROR of eq. 25: ``max |xd - x|`` [m]."""
+    """Return MaxERROR of eq. 25: ``max |xd - x|`` [m]."""
     return float(np.max(_errors(xd, x)))
 
 
 def mean_abs_error(xd: np.ndarray, x: np.ndarray) -> float:
-    """InteERROR of eq. 25: ``(1/n) sum |xd - x|`` [m]."""
+    """Return InteERROR of eq. 25: ``(1/n) sum |xd - x|`` [m]."""
     return float(np.mean(_errors(xd, x)))
 
 
@@ -57,7 +57,8 @@ def _biquad(u: np.ndarray, b: tuple[float, float, float], a: tuple[float, float]
 
 
 def lowpass_zero_phase(u: np.ndarray, dt: float, cutoff_hz: float = 5.0) -> np.ndarray:
-    """Zero-phase (forward-backward) 2nd-order Butterworth low-pass of ``u``.
+    """
+    Zero-phase (forward-backward) 2nd-order Butterworth low-pass of ``u``.
 
     The ends are padded by odd reflection so the filter starts in steady state.
     """
@@ -75,7 +76,8 @@ def lowpass_zero_phase(u: np.ndarray, dt: float, cutoff_hz: float = 5.0) -> np.n
 
 
 def chattering_index(u: np.ndarray, dt: float, cutoff_hz: float = 5.0) -> float:
-    """Total variation of ``u`` over that of its zero-phase 5 Hz low-pass copy.
+    """
+    Total variation of ``u`` over that of its zero-phase 5 Hz low-pass copy.
 
     1.0 means no content above the cutoff; a chattering command scores high.
     A constant command scores 1.0.

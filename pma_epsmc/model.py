@@ -1,4 +1,5 @@
-"""The controllers' model of the muscle: the paper's three-element PMA model, eq. 1-9.
+"""
+The controllers' model of the muscle: the paper's three-element PMA model, eq. 1-9.
 
 This is deliberately a different type from the simulator's plant
 (:mod:`pma_epsmc.plant`): a controller is built from a :class:`PmaModel`

@@ -1,4 +1,5 @@
-"""ROS parameter files and shipped config files, without rclpy.
+"""
+ROS parameter files and shipped config files, without rclpy.
 
 The pure core (benchmark, tuning, identification) and the nodes read the same
 files through these functions, so a file means the same thing everywhere.
@@ -16,7 +17,8 @@ PACKAGE = "pma_epsmc"
 
 
 def share_file(relative: str) -> Optional[Path]:
-    """A file shipped with the package (e.g. ``config/model_identified.yaml``), or None.
+    """
+    Find a file shipped with the package (e.g. ``config/model_identified.yaml``), or None.
 
     Looked up in the source checkout this module runs from (so an editable
     install sees the working tree), then in the ament index (colcon or apt
@@ -47,7 +49,8 @@ def require_share_file(relative: str) -> Path:
 
 
 def load_param_file(path: Union[str, Path], node_name: str) -> dict[str, Any]:
-    """The nested ``ros__parameters`` of a ROS parameter file that apply to ``node_name``.
+    """
+    Return the nested ``ros__parameters`` of a ROS parameter file that apply to ``node_name``.
 
     Keys ``/**``, ``/**/NAME``, ``NAME`` and ``/NAME`` match (merged in file
     order, later keys winning), as rcl applies them to a node without a
@@ -66,7 +69,8 @@ def load_param_file(path: Union[str, Path], node_name: str) -> dict[str, Any]:
 
 
 def any_node_parameters(path: Union[str, Path]) -> dict[str, Any]:
-    """The ``ros__parameters`` of the first node entry, or the whole mapping if none.
+    """
+    Return the ``ros__parameters`` of the first node entry, or the whole mapping if none.
 
     For files that describe one thing (a model, a rig) whatever node they are
     written for; a plain mapping without the ROS wrapper is accepted too.
@@ -90,7 +94,8 @@ def _merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
 
 
 def section(values: Mapping[str, Any], key: str) -> dict[str, Any]:
-    """The flat ``{field: value}`` under ``key`` of a nested mapping (dotted keys allowed).
+    """
+    Return the flat ``{field: value}`` under ``key`` of a nested mapping (dotted keys allowed).
 
     ``{"epsmc": {"H": 1.0}}`` and ``{"epsmc.H": 1.0}`` both give ``{"H": 1.0}``
     for key ``"epsmc"``; nested mappings below it become dotted keys.

@@ -1,4 +1,5 @@
-"""The true muscle of the simulated rig ``pma-bench-v1``: eq. 1-9 with a published fit.
+"""
+The true muscle of the simulated rig ``pma-bench-v1``: eq. 1-9 with a published fit.
 
 ``m x'' + B(P, x') x' + K(P) x = F(P) - m g + f_ext`` with ``m = mass + load``
 and the piecewise fit of a commercial PMA by Serres et al. (2009, Comput
@@ -81,7 +82,8 @@ def force(P: float, p: PlantParams) -> float:
 
 
 def damping(P: float, v: float, inflating: bool, p: PlantParams) -> float:
-    """Return B [N s/m] (eq. 3-4) on the branch of eq. 9.
+    """
+    Return B [N s/m] (eq. 3-4) on the branch of eq. 9.
 
     Parameters
     ----------
@@ -93,6 +95,7 @@ def damping(P: float, v: float, inflating: bool, p: PlantParams) -> float:
         The branch held from before, used only when ``v == 0``.
     p : PlantParams
         The muscle.
+
     """
     if v > 0.0 or (v == 0.0 and inflating):
         return p.B_i
@@ -100,7 +103,8 @@ def damping(P: float, v: float, inflating: bool, p: PlantParams) -> float:
 
 
 def equilibrium(P: float, p: PlantParams, f_ext: float = 0.0) -> float:
-    """Return the rest position [m] at pressure ``P`` and external force ``f_ext``.
+    """
+    Return the rest position [m] at pressure ``P`` and external force ``f_ext``.
 
     Eq. 1 with ``x' = x'' = 0``, clipped to the stops.
     """
@@ -114,7 +118,8 @@ def update(
     u: Sequence[float],
     params: Union[PlantParams, Mapping[str, Any], None] = None,
 ) -> np.ndarray:
-    """Right-hand side of eq. 1 in the python-control ``updfcn`` form.
+    """
+    Right-hand side of eq. 1 in the python-control ``updfcn`` form.
 
     The free muscle, without the stops (those are impacts, handled by
     :class:`Plant`).  At ``v == 0`` the damping branch does not matter.
@@ -136,6 +141,7 @@ def update(
     -------
     numpy.ndarray
         ``[x', v']``.
+
     """
     p = params if isinstance(params, PlantParams) else from_mapping(PlantParams, params or {})
     x, v = float(state[0]), float(state[1])
@@ -147,7 +153,8 @@ def update(
 
 
 def _flow(e0: float, v0: float, k: float, c: float, h: float) -> tuple[float, float]:
-    """Exact solution of ``e'' + c e' + k e = 0`` after ``h``: return ``(e, e')``.
+    """
+    Exact solution of ``e'' + c e' + k e = 0`` after ``h``: return ``(e, e')``.
 
     ``exp(A h) = exp(a h) [C I + S (A - a I)]`` with ``a = -c/2``; C and S below
     already include ``exp(a h)`` and are written to neither overflow nor cancel.
@@ -187,7 +194,8 @@ def _v_zero(e0: float, v0: float, k: float, c: float, h: float) -> float:
 
 
 def _root(fn: Any, f0: float, h: float) -> float:
-    """Return the zero of ``fn`` in ``[0, h]`` (``fn(0) = f0`` and ``fn(h)`` differ in sign).
+    """
+    Return the zero of ``fn`` in ``[0, h]`` (``fn(0) = f0`` and ``fn(h)`` differ in sign).
 
     Illinois (modified regula falsi): bracketing, so always converges.
     """
@@ -216,7 +224,8 @@ def _root(fn: Any, f0: float, h: float) -> float:
 
 
 class Plant:
-    """The true state ``(x, v)`` of the muscle, advanced exactly with the pressure held.
+    """
+    The true state ``(x, v)`` of the muscle, advanced exactly with the pressure held.
 
     Parameters
     ----------
@@ -224,6 +233,7 @@ class Plant:
         The muscle (defaults: ``pma-bench-v1``).
     x, v : float
         Initial position [m] (inside the stops) and velocity [m/s].
+
     """
 
     def __init__(
@@ -241,7 +251,7 @@ class Plant:
 
     @property
     def params(self) -> PlantParams:
-        """The muscle being simulated."""
+        """Return the muscle being simulated."""
         return self._p
 
     @property
@@ -256,7 +266,7 @@ class Plant:
 
     @property
     def inflating(self) -> bool:
-        """The damping branch of eq. 9: by the sign of ``v``, held while ``v == 0``."""
+        """Return the damping branch of eq. 9: by the sign of ``v``, held while ``v == 0``."""
         return self._inflating
 
     def reset(self, x: float, v: float = 0.0, inflating: bool = True) -> None:
@@ -269,7 +279,8 @@ class Plant:
         self._inflating = v > 0.0 if v != 0.0 else bool(inflating)
 
     def net_force(self, P: float, f_ext: float = 0.0) -> float:
-        """Return the static force on the muscle here [N], positive toward contraction.
+        """
+        Return the static force on the muscle here [N], positive toward contraction.
 
         ``F(P) - m g + f_ext - K(P) x``: what a rigid hold has to cancel.
         """
@@ -277,7 +288,8 @@ class Plant:
         return force(P, p) - self._mg + f_ext - stiffness(P, p) * self._x
 
     def step(self, P: float, f_ext: float, dt: float) -> None:
-        """Advance ``dt`` [s] with pressure ``P`` [Pa] and external force ``f_ext`` [N] held.
+        """
+        Advance ``dt`` [s] with pressure ``P`` [Pa] and external force ``f_ext`` [N] held.
 
         Exact for held inputs, whatever ``dt``: split where the velocity changes
         sign (damping branch, eq. 9) and where a stop is hit (the velocity is

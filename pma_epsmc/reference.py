@@ -1,4 +1,5 @@
-"""Reference trajectories with exact derivatives (SI units, metres and seconds).
+"""
+Reference trajectories with exact derivatives (SI units, metres and seconds).
 
 Each shape's fields are declared parameters (:func:`pma_epsmc.spec.param`), so
 the reference node exposes exactly these, with these ranges.
@@ -49,7 +50,8 @@ class Sinusoid:
 
 @dataclass(frozen=True)
 class Step:
-    """A step from ``initial`` to ``final`` at ``t_step``, smoothed over ``rise_time``.
+    """
+    A step from ``initial`` to ``final`` at ``t_step``, smoothed over ``rise_time``.
 
     The smoothing is a quintic (C2) blend so velocity and acceleration stay
     bounded; ``rise_time = 0`` gives an ideal step with zero derivatives.

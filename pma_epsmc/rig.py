@@ -1,4 +1,5 @@
-"""The simulated rig ``pma-bench-v1``: valve, muscle and position sensor, one period a step.
+"""
+The simulated rig ``pma-bench-v1``: valve, muscle and position sensor, one period a step.
 
 A controller sees the rig as it would see the real one: :meth:`SimRig.sample`
 gives the quantised, noisy position and :meth:`SimRig.command` takes a pressure
@@ -128,7 +129,8 @@ class RigParams:
 
 
 class Valve:
-    """DAC, dead time and first-order lag of the proportional valve, one period a step.
+    """
+    DAC, dead time and first-order lag of the proportional valve, one period a step.
 
     The dead time ``D = n dt + r`` (``0 <= r < dt``) is exact: over a period
     the lag sees the command of ``n + 1`` periods ago for ``r`` and that of
@@ -171,12 +173,12 @@ class Valve:
 
     @property
     def p_command(self) -> float:
-        """The command as the valve applies it (clamped, quantised) [Pa]."""
+        """Return the command as the valve applies it (clamped, quantised) [Pa]."""
         return self._cmd
 
     @property
     def voltage(self) -> float:
-        """The DAC output for the current command [V]."""
+        """Return the DAC output for the current command [V]."""
         return self._code * self.params.v_full_scale / self._codes
 
     def step(self) -> None:
@@ -221,7 +223,8 @@ class Sensor:
 
 
 class SimRig:
-    """The simulated rig: ``sample()``, ``command(p)``, ``step()``, once per period.
+    """
+    The simulated rig: ``sample()``, ``command(p)``, ``step()``, once per period.
 
     ``external_force`` [N] (positive toward contraction; a patient resisting
     pulls negative) acts on the muscle; while ``hold`` is True the joint is
@@ -238,7 +241,7 @@ class SimRig:
 
     @property
     def params(self) -> RigParams:
-        """The rig's parameters."""
+        """Return the rig's parameters."""
         return self._params
 
     def reset(self, seed: Optional[int] = None) -> None:
@@ -259,22 +262,22 @@ class SimRig:
 
     @property
     def x(self) -> float:
-        """True position [m]."""
+        """Return the true position [m]."""
         return self._plant.x
 
     @property
     def v(self) -> float:
-        """True velocity [m/s]."""
+        """Return the true velocity [m/s]."""
         return self._plant.v
 
     @property
     def p_valve(self) -> float:
-        """True valve output pressure [Pa]."""
+        """Return the true valve output pressure [Pa]."""
         return self._valve.p
 
     @property
     def p_command(self) -> float:
-        """The current command as applied by the valve (clamped, quantised) [Pa]."""
+        """Return the current command as applied by the valve (clamped, quantised) [Pa]."""
         return self._valve.p_command
 
     @property
@@ -327,7 +330,8 @@ class SimRig:
         self._y = None
 
     def run_open_loop(self, commands: np.ndarray) -> dict[str, np.ndarray]:
-        """Apply ``commands`` [Pa], one per period, from the current state.
+        """
+        Apply ``commands`` [Pa], one per period, from the current state.
 
         Returns arrays ``t``, ``u`` (as applied), ``y`` (sample), ``x``, ``v`` and
         ``p_valve``, each taken at the start of the period the command is

@@ -1,4 +1,5 @@
-"""Safety of the loop, in plain Python: a person is attached to the muscle.
+"""
+Safety of the loop, in plain Python: a person is attached to the muscle.
 
 Everything the controller node does before a sample reaches the law and
 after the law's command leaves it lives here, free of ROS and with injected
@@ -60,6 +61,9 @@ class SafetyConfig:
     max_stamp_lead: float = param(
         0.05, 0.0, 1e3, "samples stamped further in the future than this are rejected", "s"
     )
+    max_trajectory_lead: float = param(
+        10.0, 0.0, 3600.0, "trajectories starting later than this from now are rejected", "s"
+    )
 
     def __post_init__(self) -> None:
         validate(self)
@@ -85,7 +89,8 @@ def check_sample(cfg: SafetyConfig, y: float) -> Optional[str]:
 def check_stamp(
     cfg: SafetyConfig, stamp: float, now: float, last: Optional[float]
 ) -> Optional[str]:
-    """Why a sample stamped ``stamp`` [s] at clock time ``now`` is unusable, or None.
+    """
+    Why a sample stamped ``stamp`` [s] at clock time ``now`` is unusable, or None.
 
     ``last`` is the stamp of the last accepted sample: time must move forward.
     """
@@ -101,7 +106,8 @@ def check_stamp(
 
 
 def check_reference(cfg: SafetyConfig, ref: RefSample) -> tuple[Optional[RefSample], str]:
-    """Return ``(usable reference or None, note)``.
+    """
+    Return ``(usable reference or None, note)``.
 
     Non-finite values reject the reference (None, reason); a position outside
     the workspace or derivatives above the limits are clamped (sample, note);
@@ -121,7 +127,8 @@ def check_reference(cfg: SafetyConfig, ref: RefSample) -> tuple[Optional[RefSamp
 
 
 def soft_limit(cfg: SafetyConfig, y: float, u: float, applied: float) -> float:
-    """Keep the command from driving the joint further past the workspace.
+    """
+    Keep the command from driving the joint further past the workspace.
 
     Pressure contracts the muscle (x grows with pressure), so beyond the
     upper limit the command may not rise above the applied one, and below
@@ -154,7 +161,8 @@ class RateLimiter:
 
 
 class Supervisor:
-    """Enable, sensor-timeout and e-stop state machine (time injected, no clock of its own).
+    """
+    Enable, sensor-timeout and e-stop state machine (time injected, no clock of its own).
 
     Modes (most severe first): ``estop`` (latched until :meth:`reset`),
     ``timeout`` (no fresh sample for ``sensor_timeout``; with
@@ -186,11 +194,11 @@ class Supervisor:
 
     @property
     def applied(self) -> float:
-        """The last command handed to the valve [Pa]."""
+        """Return the last command handed to the valve [Pa]."""
         return self.limiter.value
 
     def mode(self, now: float) -> str:
-        """The current mode at clock time ``now`` [s] (no side effects)."""
+        """Return the mode at clock time ``now`` [s] (no side effects)."""
         if self.estopped:
             return ESTOP
         if self.last_sample is None:
@@ -200,7 +208,8 @@ class Supervisor:
         return RUNNING if self.enabled else DISABLED
 
     def check(self, now: float) -> str:
-        """Advance the state machine to ``now`` (the watchdog calls it); return the mode.
+        """
+        Advance the state machine to ``now`` (the watchdog calls it); return the mode.
 
         Entering ``timeout`` counts a fault in :attr:`timeouts` and, with
         ``reset_after_timeout``, latches it.
@@ -216,7 +225,8 @@ class Supervisor:
         return mode
 
     def sample(self, now: float) -> bool:
-        """Note a fresh, accepted sample at ``now``; return True if the law must (re)start.
+        """
+        Note a fresh, accepted sample at ``now``; return True if the law must (re)start.
 
         A restart (bumpless reset of the law from the measured position and
         the applied command) is due whenever the mode becomes ``running``.
@@ -249,7 +259,8 @@ class Supervisor:
         self.timeout_latched = False
 
     def command(self, now: float, u_law: Optional[float], y: Optional[float], dt: float) -> float:
-        """What the valve gets at ``now``; ``u_law`` is None when the law did not run.
+        """
+        Return what the valve gets at ``now``; ``u_law`` is None when the law did not run.
 
         Running: the law's command, soft-limited at the workspace, clamped to
         [p_min, p_max] and rate-limited.  E-stop, waiting, and a sensor fault

@@ -1,4 +1,5 @@
-"""Declared parameters: the one source of truth for default, range and description.
+"""
+Declared parameters: the one source of truth for default, range and description.
 
 Every tunable value of the package (gains, limits, plant and rig constants) is a
 field of a frozen dataclass declared with :func:`param`.  The same declaration
@@ -11,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping, Optional, Sequence, Type, TypeVar
+from typing import Any, Iterable, Iterator, Mapping, Optional, Sequence, Type, TypeVar
 
 T = TypeVar("T")
 
@@ -115,7 +116,8 @@ def _coerce(spec: ParamSpec, value: Any) -> Any:
 
 
 def from_mapping(cls: Type[T], values: Mapping[str, Any], base: Optional[T] = None) -> T:
-    """Build a validated ``cls`` from ``values`` over ``base`` (or the defaults).
+    """
+    Build a validated ``cls`` from ``values`` over ``base`` (or the defaults).
 
     Unknown keys are an error: a misspelt gain must not be silently ignored.
     """
@@ -138,16 +140,27 @@ def to_mapping(obj: Any) -> dict[str, Any]:
 
 def markdown_table(cls: type, prefix: str = "") -> str:
     """Render the declarations of ``cls`` as a Markdown table for the docs."""
-    rows = ["| parameter | default | range | unit | description |", "|---|---|---|---|---|"]
-    for s in specs(cls):
+    return markdown_rows((prefix + s.name, s) for s in specs(cls))
+
+
+def markdown_rows(rows: Iterable[tuple[str, ParamSpec]]) -> str:
+    """Render ``(parameter name, declaration)`` pairs as a Markdown table for the docs."""
+    lines = ["| parameter | default | range | unit | description |", "|---|---|---|---|---|"]
+    for name, s in rows:
         if s.choices:
             rng = ", ".join(s.choices)
         elif s.type in (float, int):
-            rng = f"[{s.lo:g}, {s.hi:g}]"
+            rng = f"[{_bound(s.lo, s.type)}, {_bound(s.hi, s.type)}]"
+        elif s.type is tuple:
+            rng = f"each in [{s.lo:g}, {s.hi:g}]"
         else:
             rng = ""
         ro = " (read-only)" if s.read_only else ""
-        rows.append(
-            f"| `{prefix}{s.name}` | `{s.default!r}` | {rng} | {s.unit} | {s.description}{ro} |"
-        )
-    return "\n".join(rows)
+        cells = [f"`{name}`", f"`{s.default!r}`", rng, s.unit, s.description + ro]
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def _bound(value: float, kind: type) -> str:
+    """Format a range bound: integers in full, floats short."""
+    return str(int(value)) if kind is int and math.isfinite(value) else f"{value:g}"

@@ -1,4 +1,5 @@
-"""References that arrive as messages, turned into smooth ``RefSample`` streams.
+"""
+References that arrive as messages, turned into smooth ``RefSample`` streams.
 
 Two ways a set-point reaches the controller (plain Python, no ROS):
 
@@ -53,7 +54,8 @@ def _natural_spline_slopes(t: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 class Trajectory:
-    """Smooth interpolation of a time-parameterised single-joint trajectory.
+    """
+    Smooth interpolation of a time-parameterised single-joint trajectory.
 
     Before the first knot the trajectory holds its first position, after the
     last knot its last position (both at rest).
@@ -66,6 +68,7 @@ class Trajectory:
         Knot positions [m].
     velocities, accelerations:
         Knot derivatives [m/s], [m/s^2], or None where the message omits them.
+
     """
 
     def __init__(
@@ -158,7 +161,8 @@ class Trajectory:
 
 
 class SetpointStream:
-    """A reference from set-points that arrive one at a time, at any rate.
+    """
+    A reference from set-points that arrive one at a time, at any rate.
 
     Parameters
     ----------
@@ -169,6 +173,7 @@ class SetpointStream:
     horizon:
         Longest extrapolation of a set-point with derivatives [s]; beyond it
         the set-point is held where the extrapolation stopped.
+
     """
 
     def __init__(self, bandwidth_hz: float, dt: float, horizon: float = 0.1) -> None:
@@ -197,7 +202,8 @@ class SetpointStream:
     def push(
         self, t: float, x: float, v: Optional[float] = None, a: Optional[float] = None
     ) -> None:
-        """Take the set-point ``x`` [m] received at ``t`` [s], with derivatives if given.
+        """
+        Take the set-point ``x`` [m] received at ``t`` [s], with derivatives if given.
 
         A missing acceleration next to a given velocity is the difference of
         the last two velocities over their arrival times.
@@ -220,7 +226,7 @@ class SetpointStream:
         self._t = t
 
     def sample(self, t: float) -> RefSample:
-        """The reference at control sample time ``t`` [s] (call once per period)."""
+        """Return the reference at control sample time ``t`` [s] (call once per period)."""
         p = self._point
         if self._exact and self._t is not None:
             s = t - self._t
@@ -232,4 +238,3 @@ class SetpointStream:
             return RefSample(p.x + s * (p.v + 0.5 * s * p.a))
         z = self.observer.update(p.x)
         return RefSample(float(z[0]), float(z[1]), float(z[2]))
-

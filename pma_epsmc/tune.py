@@ -1,4 +1,5 @@
-"""``pma-epsmc tune``: the same optimiser, cost and budget for every controller.
+"""
+``pma-epsmc tune``: the same optimiser, cost and budget for every controller.
 
 Fairness is the point: every law is tuned on the nominal simulated rig, with
 the identified model (never the plant's true values), by the same seeded
@@ -87,7 +88,7 @@ class TuneSettings:
 
 
 def cost(metrics: dict[str, float], recovery: dict[str, float], settings: TuneSettings) -> float:
-    """The tuning cost [m] of a tracking run's and a recovery run's metrics."""
+    """Return the tuning cost [m] of a tracking run's and a recovery run's metrics."""
     value = (
         metrics["mean_abs_error_m"]
         + settings.w_max * metrics["max_error_m"]
@@ -105,7 +106,8 @@ def nelder_mead_bounded(
     rng: np.random.Generator,
     x0: Optional[np.ndarray] = None,
 ) -> tuple[np.ndarray, float, list[float]]:
-    """Minimise ``f`` in the box ``[lo, hi]`` with at most ``budget`` evaluations.
+    """
+    Minimise ``f`` in the box ``[lo, hi]`` with at most ``budget`` evaluations.
 
     A quarter of the budget goes to a Latin-hypercube design (plus ``x0``);
     Nelder-Mead then starts from the best point, every trial clipped to the

@@ -1,4 +1,5 @@
-"""The four comparison laws: SMC, PSMC, PID and fuzzy.
+"""
+The four comparison laws: SMC, PSMC, PID and fuzzy.
 
 The closed-loop tests use the controllers' own model as the plant,
 ``x'' = f + b u`` with the identified-style coefficients (an effective mass of

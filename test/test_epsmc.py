@@ -32,7 +32,7 @@ def test_needs_a_model():
 
 
 def test_at_rest_on_target_commands_the_model_rest_pressure():
-    """x = xd, all velocities zero: eq. 11 reduces to u = -f / b."""
+    """With x = xd and all velocities zero, eq. 11 reduces to u = -f / b."""
     law = _law()
     x = 0.01
     law.reset(0.0, x)

@@ -5,7 +5,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from pma_epsmc.spec import from_mapping, markdown_table, param, specs, to_mapping, validate
+from pma_epsmc.spec import (
+    from_mapping, markdown_rows, markdown_table, param, specs, to_mapping, validate,
+)
 
 
 @dataclass(frozen=True)
@@ -208,3 +210,18 @@ def test_tuple_parameter_accepts_a_yaml_list():
 def test_tuple_parameter_rejects_items_outside_declaration(bad):
     with pytest.raises(ValueError, match="values"):
         from_mapping(_Arrays, {"values": bad})
+
+
+def test_markdown_rows_escape_pipes_and_show_element_ranges():
+    @dataclass(frozen=True)
+    class Odd:
+        b: float = param(1.0, 0.0, 2.0, "smallest |b|")
+        xs: tuple = param((0.1,), 0.0, 1.0, "fractions")
+        n: int = param(1, 0, 2**31 - 1, "a seed")
+
+    rows = markdown_rows((f"p.{s.name}", s) for s in specs(Odd)).splitlines()[2:]
+    assert rows == [
+        "| `p.b` | `1.0` | [0, 2] |  | smallest \\|b\\| |",
+        "| `p.xs` | `(0.1,)` | each in [0, 1] |  | fractions |",
+        "| `p.n` | `1` | [0, 2147483647] |  | a seed |",
+    ]

@@ -1,4 +1,5 @@
-"""Theorems 1 and 2 of the paper, checked along simulated trajectories of the code's law.
+"""
+Theorems 1 and 2 of the paper, checked along simulated trajectories of the code's law.
 
 The plant is the exact model ``x'' = f + b u + d`` (the controller's own
 PmaModel), the law gets the exact position and velocity, and the command never
@@ -80,7 +81,8 @@ gains_st = st.builds(
 @given(gains=gains_st, x0=st.floats(0.0, 0.02), v0=st.floats(-0.02, 0.02),
        phase=st.floats(0.0, 2 * math.pi))
 def test_theorem1_lyapunov_non_increasing(gains, x0, v0, phase):
-    """With d = 0 and the exact model, V climbs only by discretisation error.
+    """
+    With d = 0 and the exact model, V climbs only by discretisation error.
 
     What it climbs is small and shrinks when the period is halved.
     """
@@ -101,7 +103,8 @@ def test_theorem1_residual_rise_is_discretisation_error():
 
 
 def test_theorem1_dissipation_is_real():
-    """The check above is not vacuous: V falls by the dissipated amount, the error vanishes.
+    """
+    The check above is not vacuous: V falls by the dissipated amount, the error vanishes.
 
     V need not reach zero: with p = x and s_p = 0 the dissipation stops while
     s_x keeps the constant ``I int(xd - x)`` accumulated during the transient.

@@ -1,4 +1,5 @@
-"""The one small interface every control law implements.
+"""
+The one small interface every control law implements.
 
 ``update(t, y, ref) -> pressure command``: sample time [s] from an injected
 clock, measured position [m], reference (x, x', x''); the result is a gauge
@@ -45,7 +46,8 @@ class LoopConfig:
 
 
 class Controller(ABC, Generic[G]):
-    """Base of the five laws: timing, estimation, saturation and bumpless transfer.
+    """
+    Base of the five laws: timing, estimation, saturation and bumpless transfer.
 
     Subclasses implement :meth:`_law` (one period of the law, returning the
     unsaturated command) and :meth:`_reset_law`, and declare ``name`` and
@@ -103,7 +105,8 @@ class Controller(ABC, Generic[G]):
         """Recompute anything derived from the gains (override where needed)."""
 
     def reset(self, t: float, y: float, u: Optional[float] = None) -> None:
-        """Start bumplessly at time ``t`` from position ``y`` and applied command ``u``.
+        """
+        Start bumplessly at time ``t`` from position ``y`` and applied command ``u``.
 
         The law's states start at the measured position; its first output is
         offset onto ``u`` and that offset fades with ``bumpless_tau``.  With
@@ -127,7 +130,8 @@ class Controller(ABC, Generic[G]):
     def update(
         self, t: float, y: float, ref: RefSample, v_meas: Optional[float] = None
     ) -> float:
-        """Run one period on the sample ``y`` taken at ``t``; return the command [Pa].
+        """
+        Run one period on the sample ``y`` taken at ``t``; return the command [Pa].
 
         ``v_meas`` is a measured velocity where the rig has one; otherwise the
         velocity comes from the observer on the position samples.
@@ -175,7 +179,7 @@ class Controller(ABC, Generic[G]):
         """Reset the law's own states to rest at position ``y``."""
 
     def state(self) -> dict[str, Any]:
-        """The quantities published on ``~/state``."""
+        """Return the quantities published on ``~/state``."""
         return dict(
             proxy=self.proxy,
             s_p=self.s_p,

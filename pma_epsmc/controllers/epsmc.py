@@ -1,4 +1,5 @@
-"""Extended proxy-based sliding mode control (EPSMC), the paper's eq. 10-12.
+"""
+Extended proxy-based sliding mode control (EPSMC), the paper's eq. 10-12.
 
 The proxy is a virtual mass ``m_p`` pulled onto the reference by a sliding
 mode force ``Gamma sgn(s_p)`` and coupled to the muscle by ``Kp (p - x)``;

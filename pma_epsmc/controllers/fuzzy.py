@@ -1,4 +1,5 @@
-r"""Fuzzy PD+PI control: a zero-order Sugeno rule base on the error and its rate.
+r"""
+Fuzzy PD+PI control: a zero-order Sugeno rule base on the error and its rate.
 
 Inputs, normalised by scaling gains and clipped to ``[-1, 1]``:
 ``E = (xd - x) / e_scale`` and ``dE = (xd' - x') / de_scale`` (``x'`` from the
@@ -66,7 +67,8 @@ def _locate(z: float) -> tuple[int, float]:
 
 
 def infer(e_n: float, de_n: float) -> float:
-    """Return the rule base's output ``phi`` in ``[-1, 1]`` for normalised inputs.
+    """
+    Return the rule base's output ``phi`` in ``[-1, 1]`` for normalised inputs.
 
     Inputs beyond ``[-1, 1]`` are clipped (the outer memberships are shoulders);
     a NaN input gives NaN.

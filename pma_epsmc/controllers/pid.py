@@ -1,4 +1,5 @@
-"""PID position control with anti-windup: the model-free textbook baseline.
+"""
+PID position control with anti-windup: the model-free textbook baseline.
 
 ``u = p_bias + Kp e + I + Kd (c xd' - v)`` with ``e = xd - x``, the integral
 ``I`` kept in pascals (so a gain change does not step the output) and the
@@ -29,7 +30,8 @@ def integrate(
     i_term: float, rate: float, dt: float, strategy: str,
     u: float, u_unsat: float, tracking_tau: float,
 ) -> float:
-    """Advance an integral term [Pa] at ``rate`` [Pa/s] over ``dt`` under anti-windup.
+    """
+    Advance an integral term [Pa] at ``rate`` [Pa/s] over ``dt`` under anti-windup.
 
     Parameters
     ----------
@@ -42,6 +44,7 @@ def integrate(
     tracking_tau
         Back-calculation time constant [s]; the correction never exceeds the
         whole excess in one period, so it stays stable for any ``dt``.
+
     """
     if strategy == "conditional":
         excess = u_unsat - u

@@ -1,4 +1,5 @@
-"""Proxy-based sliding mode control (Kikuuwe et al. 2010, IEEE T-RO 26(4)).
+"""
+Proxy-based sliding mode control (Kikuuwe et al. 2010, IEEE T-RO 26(4)).
 
 A massless proxy ``p`` is coupled to the muscle ``x`` by a PID virtual coupling
 and to the reference by a sliding mode force limited to ``F``:

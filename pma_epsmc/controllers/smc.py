@@ -1,4 +1,5 @@
-"""Conventional model-based sliding mode control: the paper's chattering baseline.
+"""
+Conventional model-based sliding mode control: the paper's chattering baseline.
 
 On the model ``x'' = f + b u`` (eq. 6-9) with ``e = xd - x``:
 

@@ -1,4 +1,5 @@
-"""ROS 2 nodes: thin shells that translate messages and parameters into core calls.
+"""
+ROS 2 nodes: thin shells that translate messages and parameters into core calls.
 
 Only this package (and the driver's ROS glue) imports rclpy.  Each
 ``<name>_node`` module exposes ``main(args=None) -> int``, the console script

@@ -1,4 +1,5 @@
-"""What every node shares: QoS choices, executor, start/stop, statistics.
+"""
+What every node shares: QoS choices, executor, start/stop, statistics.
 
 QoS (see docs/ros-interface.md):
 
@@ -15,16 +16,21 @@ QoS (see docs/ros-interface.md):
 from __future__ import annotations
 
 import collections
+import signal
 import sys
-from typing import Callable, Optional, Sequence
+import threading
+from typing import Callable, Mapping, Optional, Sequence, TypeVar, Union
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from ..paramfile import PACKAGE
 
@@ -46,23 +52,54 @@ STEADY = ClockType.STEADY_TIME
 
 
 def steady_clock() -> Clock:
-    """A clock on the steady (monotonic) time base."""
+    """Return a clock on the steady (monotonic) time base."""
     return Clock(clock_type=STEADY)
 
 
-def to_sec(stamp: Time) -> float:
-    """A ``builtin_interfaces/Time`` as seconds."""
+#: ``builtin_interfaces`` Time or Duration (both are ``sec`` + ``nanosec``).
+Stamp = TypeVar("Stamp", Time, Duration)
+
+
+def to_sec(stamp: Union[Time, Duration]) -> float:
+    """Return a ``builtin_interfaces/Time`` (or Duration) in seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def from_sec(t: float) -> Time:
-    """Seconds as a ``builtin_interfaces/Time`` (non-negative)."""
+def from_sec(t: float, msg_type: type[Stamp] = Time) -> Stamp:
+    """Seconds as a ``builtin_interfaces/Time`` (or ``msg_type=Duration``), non-negative."""
     ns = max(int(round(t * 1e9)), 0)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return msg_type(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def diagnostics(
+    node: Node, what: str, level: bytes, message: str, hardware_id: str,
+    values: Mapping[str, str],
+) -> DiagnosticArray:
+    """One node's status as a ``/diagnostics`` message, named ``<node>: <what>``, stamped now."""
+    status = DiagnosticStatus(
+        level=level,
+        name=f"{node.get_fully_qualified_name()}: {what}",
+        message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=v) for k, v in values.items()],
+    )
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
+#: Longest a spin runs before it looks at its stop flag [s].
+SPIN_SLICE = 0.1
 
 
 def make_executor(context: Optional[rclpy.context.Context] = None):
-    """EventsExecutor where this rclpy has it (Jazzy does), else SingleThreadedExecutor."""
+    """
+    Return an EventsExecutor where this rclpy has one (Jazzy does), else a SingleThreadedExecutor.
+
+    Spin it with :func:`spin_until`: Jazzy's EventsExecutor neither returns
+    from ``spin()`` on SIGINT nor can be shut down while another thread
+    spins it (it waits for that thread holding the GIL).
+    """
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
@@ -70,29 +107,54 @@ def make_executor(context: Optional[rclpy.context.Context] = None):
     return EventsExecutor(context=context)
 
 
+def spin_until(executor, stop: threading.Event,
+               context: Optional[rclpy.context.Context] = None) -> None:
+    """
+    Spin ``executor`` until ``stop`` is set or ``context`` shuts down.
+
+    The spin runs in slices of :data:`SPIN_SLICE`, so that a stop request
+    (a signal handler, another thread) takes effect within one slice; when
+    it returns nothing spins, and the executor and its nodes can be
+    destroyed safely.
+    """
+    never = Future()
+    while not stop.is_set() and rclpy.ok(context=context):
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE)
+
+
 def main_for(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) -> int:
-    """Run one node until SIGINT/SIGTERM or shutdown; the body of every node's ``main``.
+    """
+    Run one node until SIGINT/SIGTERM or shutdown; the body of every node's ``main``.
 
     A configuration error (bad parameter, unreadable file) is printed as one
     line and gives exit code 2, not a traceback.
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        spin_until(executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as exc:
         print(f"{PACKAGE}: {exc}", file=sys.stderr)
         code = 2
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 
@@ -107,11 +169,11 @@ class Window:
         self._values.append(value)
 
     def __len__(self) -> int:
-        """Number of values held."""
+        """Return the number of values held."""
         return len(self._values)
 
     def percentile(self, q: float) -> float:
-        """The ``q``-th percentile (NaN when empty)."""
+        """Return the ``q``-th percentile of the values (NaN when empty)."""
         if not self._values:
             return float("nan")
         return float(np.percentile(np.fromiter(self._values, float), q))

@@ -1,4 +1,5 @@
-"""The ``controller`` node: one control law on the joint_state stream, made safe.
+"""
+The ``controller`` node: one control law on the joint_state stream, made safe.
 
 The node only translates: each ``joint_state`` sample is checked
 (:mod:`pma_epsmc.safety`), handed with the current reference
@@ -18,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
@@ -39,6 +40,7 @@ from .common import (
     SAMPLE_PUB,
     SAMPLE_SUB,
     Window,
+    diagnostics,
     main_for,
     steady_clock,
     to_sec,
@@ -105,17 +107,49 @@ class ControllerNodeConfig:
 
 
 def shipped_defaults(gains_file: str) -> dict[str, Any]:
-    """Default parameter values from the gains file (``{}`` if there is none yet)."""
+    """Return the default parameter values from the gains file (``{}`` if there is none yet)."""
     path = gains_file or share_file(GAINS_FILE)
     return load_param_file(path, CONTROLLER_NODE) if path else {}
 
 
 def load_model(model_file: str) -> tuple[PmaModel, str]:
-    """The EPSMC model from ``model_file`` (or the shipped one) and where it came from."""
+    """Return the EPSMC model of ``model_file`` (or the shipped one) and its source."""
     path = model_file or share_file(MODEL_FILE)
     if not path:
         return PmaModel(), "PmaModel defaults (no identified model shipped yet)"
     return PmaModel.load(path), str(path)
+
+
+#: Groups whose defaults come from the files (``model_file``, ``gains_file``), not the code.
+FILE_GROUPS = ("model.", *REGISTRY)
+
+
+def parameter_groups(files: ControllerFiles) -> tuple[list[tuple[str, Any, str]], str]:
+    """
+    ``[(prefix, defaults, key)]`` the node declares after ``files``, and the model's source.
+
+    Defaults are the declared ones with the gains file's values over them;
+    the model is the one in the model file.  Raises ValueError on an unknown
+    section or an invalid value in the files.
+    """
+    defaults = shipped_defaults(files.gains_file)
+    sections = ("loop", "safety", "model", *REGISTRY)
+    unknown = {k for k, v in defaults.items() if isinstance(v, Mapping)} - set(sections)
+    if unknown:
+        raise ValueError(f"gains file: unknown section(s) {sorted(unknown)}")
+    scalars = {k: v for k, v in defaults.items() if not isinstance(v, Mapping)}
+    model, source = load_model(files.model_file)
+    groups = [
+        ("", replace_values(ControllerNodeConfig(), scalars), "node"),
+        ("loop.", replace_values(LoopConfig(), section(defaults, "loop")), "loop."),
+        ("safety.", replace_values(SafetyConfig(), section(defaults, "safety")), "safety."),
+        ("model.", replace_values(model, section(defaults, "model")), "model."),
+    ]
+    groups += [
+        (f"{name}.", replace_values(cls.Gains(), section(defaults, name)), name)
+        for name, cls in REGISTRY.items()
+    ]
+    return groups, source
 
 
 class ControllerNode(Node):
@@ -125,31 +159,14 @@ class ControllerNode(Node):
         super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
         self.params = params = Params(self)
         files = params.declare("", ControllerFiles(), key="files")
-        defaults = shipped_defaults(files.gains_file)
-        sections = ("loop", "safety", "model", *REGISTRY)
-        unknown = {k for k, v in defaults.items() if isinstance(v, Mapping)} - set(sections)
-        if unknown:
-            raise ValueError(f"gains file: unknown section(s) {sorted(unknown)}")
-        scalars = {k: v for k, v in defaults.items() if not isinstance(v, Mapping)}
-        self.cfg: ControllerNodeConfig = params.declare(
-            "", replace_values(ControllerNodeConfig(), scalars), key="node"
-        )
-        self.loop: LoopConfig = params.declare(
-            "loop.", replace_values(LoopConfig(), section(defaults, "loop"))
-        )
-        self.safety: SafetyConfig = params.declare(
-            "safety.", replace_values(SafetyConfig(), section(defaults, "safety"))
-        )
-        model, self.model_source = load_model(files.model_file)
-        self.model: PmaModel = params.declare(
-            "model.", replace_values(model, section(defaults, "model"))
-        )
-        self.gains: dict[str, Any] = {
-            name: params.declare(
-                f"{name}.", replace_values(cls.Gains(), section(defaults, name)), key=name
-            )
-            for name, cls in REGISTRY.items()
-        }
+        groups, self.model_source = parameter_groups(files)
+        for prefix, defaults, key in groups:
+            params.declare(prefix, defaults, key=key)
+        self.cfg: ControllerNodeConfig = params.get("node")
+        self.loop: LoopConfig = params.get("loop.")
+        self.safety: SafetyConfig = params.get("safety.")
+        self.model: PmaModel = params.get("model.")
+        self.gains: dict[str, Any] = {name: params.get(name) for name in REGISTRY}
         self.ctrl: Controller = self._build(self.cfg.controller, self.loop, self.model)
         self.sup = Supervisor(
             self.safety, self.loop.p_min, self.loop.p_max, enabled=self.cfg.enable_on_start
@@ -161,6 +178,10 @@ class ControllerNode(Node):
         params.start(check=self._check)
 
         self.steady = steady_clock()
+        #: The supervisor's time base: steady, or sim time under ``use_sim_time`` (lockstep:
+        #: a stalled host is not a sensor fault; the sample stream stopping stops time).
+        self.watch_clock = (self.get_clock() if self.get_parameter("use_sim_time").value
+                            else self.steady)
         self.rejected: dict[str, int] = {}
         self.samples = 0
         self.compute_us = Window()
@@ -171,7 +192,7 @@ class ControllerNode(Node):
         self._answer.header.frame_id = self.cfg.joint_name
         self._state = JointState(name=list(STATE_FIELDS))
         self._rate_count = 0
-        self._rate_t = self.steady.now().nanoseconds * 1e-9
+        self._rate_t = self._now()
         self.loop_rate_hz = 0.0
 
         self.pub_command = self.create_publisher(FluidPressure, "pressure_command", SAMPLE_PUB)
@@ -192,6 +213,10 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"{self.cfg.controller} on joint_state; model from {self.model_source}"
         )
+
+    def _now(self) -> float:
+        """Time of the supervisor's clock [s]."""
+        return self.watch_clock.now().nanoseconds * 1e-9
 
     # --- parameters -------------------------------------------------------------------
 
@@ -253,9 +278,11 @@ class ControllerNode(Node):
                 return None, None, "wrong-length arrays"
             i = 0
         vel = msg.velocity
-        v = vel[i] if len(vel) == len(pos) and self.cfg.use_measured_velocity else None
-        if v is not None and not math.isfinite(v):
+        if len(vel) not in (0, len(pos)) or len(msg.effort) not in (0, len(pos)):
+            return None, None, "wrong-length arrays"
+        if vel and not math.isfinite(vel[i]):
             return None, None, "non-finite velocity"
+        v = vel[i] if vel and self.cfg.use_measured_velocity else None
         return pos[i], v, ""
 
     def _on_sample(self, msg: JointState) -> None:
@@ -278,7 +305,7 @@ class ControllerNode(Node):
         changed = self.params.take()
         if changed:
             self._apply(changed, stamp, y)
-        now = t0 * 1e-9
+        now = self._now()
         dt = stamp - self._t_last if self._t_last is not None else self.loop.nominal_dt
         self._t_last = stamp
         restart = self.sup.sample(now)
@@ -316,7 +343,7 @@ class ControllerNode(Node):
         return ref if ref is not None else RefSample(self.ctrl.x_hat)
 
     def _on_point(self, msg: JointTrajectoryPoint) -> None:
-        """A streamed set-point: positions (and, if given, velocities, accelerations)."""
+        """Take a streamed set-point: positions (and, if given, velocities, accelerations)."""
         n = len(msg.positions)
         if n != 1 or len(msg.velocities) > 1 or len(msg.accelerations) > 1 or (
             msg.accelerations and not msg.velocities
@@ -341,7 +368,7 @@ class ControllerNode(Node):
                          None if v is None else ref.v, None if a is None else ref.a)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        """A whole trajectory; header.stamp zero means it starts on receipt."""
+        """Take a whole trajectory; header.stamp zero means it starts on receipt."""
         try:
             self.trajectory = self._trajectory(msg)
         except ValueError as exc:
@@ -359,7 +386,14 @@ class ControllerNode(Node):
         else:
             i = 0
         width = max(len(names), 1)
-        start = to_sec(msg.header.stamp) or self.get_clock().now().nanoseconds * 1e-9
+        now = self.get_clock().now().nanoseconds * 1e-9
+        start = to_sec(msg.header.stamp) or now
+        if not msg.points:
+            raise ValueError("no points")
+        if start + to_sec(msg.points[-1].time_from_start) < now:
+            raise ValueError("trajectory in the past")
+        if start > now + self.safety.max_trajectory_lead:
+            raise ValueError("trajectory starts too far ahead")
         times, xs, vs, accs = [], [], [], []
         for p in msg.points:
             if len(p.positions) != width or len(p.velocities) not in (0, width) or len(
@@ -394,7 +428,7 @@ class ControllerNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.sup.reset()
-        mode = self.sup.check(self.steady.now().nanoseconds * 1e-9)
+        mode = self.sup.check(self._now())
         response.success = mode not in (ESTOP, TIMEOUT)
         response.message = f"latches cleared; mode {mode}"
         return response
@@ -406,16 +440,16 @@ class ControllerNode(Node):
         if self._watchdog is not None:
             self.destroy_timer(self._watchdog)
         period = self.safety.sensor_timeout + 0.25 * self.loop.nominal_dt
-        self._watchdog = self.create_timer(period, self._on_watchdog, clock=self.steady)
+        self._watchdog = self.create_timer(period, self._on_watchdog, clock=self.watch_clock)
 
     def _on_watchdog(self) -> None:
-        mode = self.sup.check(self.steady.now().nanoseconds * 1e-9)
+        mode = self.sup.check(self._now())
         if mode in (TIMEOUT, ESTOP):
             self._publish_safe()
 
     def _publish_safe(self) -> None:
         """Publish the safe command now (no sample to answer: stamped with the clock)."""
-        now = self.steady.now().nanoseconds * 1e-9
+        now = self._now()
         msg = FluidPressure()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.cfg.joint_name
@@ -431,7 +465,7 @@ class ControllerNode(Node):
         self.pub_state.publish(msg)
 
     def _publish_diagnostics(self) -> None:
-        now = self.steady.now().nanoseconds * 1e-9
+        now = self._now()
         mode = self.sup.check(now)
         span = now - self._rate_t
         if span > 0:
@@ -454,16 +488,10 @@ class ControllerNode(Node):
             "model": self.model_source,
         }
         values.update({f"rejected: {k}": str(v) for k, v in sorted(self.rejected.items())})
-        status = DiagnosticStatus(
-            level=_LEVEL.get(mode, DiagnosticStatus.WARN),
-            name=f"{self.get_fully_qualified_name()}: {self.ctrl.name}",
-            message=mode,
-            hardware_id=self.cfg.joint_name or "pma",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.pub_diag.publish(diagnostics(
+            self, self.ctrl.name, _LEVEL.get(mode, DiagnosticStatus.WARN), mode,
+            self.cfg.joint_name or "pma", values,
+        ))
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:

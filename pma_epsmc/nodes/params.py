@@ -1,4 +1,5 @@
-"""The one bridge from declared spec dataclasses to ROS 2 parameters.
+"""
+The one bridge from declared spec dataclasses to ROS 2 parameters.
 
 Every ROS parameter of the package is a field of a frozen spec dataclass
 (:func:`pma_epsmc.spec.param`), declared on a node under a prefix.  This
@@ -22,6 +23,8 @@ API (kept small and stable; the driver node uses it too):
 - :func:`descriptor` ``(spec, name) -> ParameterDescriptor``.
 - :func:`replace_values` ``(obj, values) -> obj``: a validated copy with
   (dotted) values applied, e.g. defaults from a shipped file.
+- :func:`ros_values` ``(prefix, obj) -> {name: value}``: the parameters a
+  declaration makes, as ROS holds them (for generated parameter files).
 
 Naming: a spec field ``H`` declared with prefix ``"epsmc."`` is the parameter
 ``epsmc.H``; a field holding a nested spec dataclass (e.g. ``RigParams.plant``)
@@ -135,8 +138,14 @@ def _flatten(obj: Any, prefix: str) -> dict[str, tuple[ParamSpec, Any]]:
     return out
 
 
+def ros_values(prefix: str, obj: Any) -> dict[str, Any]:
+    """``{parameter name: value as ROS holds it}`` of ``obj`` declared under ``prefix``."""
+    return {name: _to_ros(value) for name, (_, value) in _flatten(obj, prefix).items()}
+
+
 def replace_values(obj: T, values: Mapping[str, Any]) -> T:
-    """A validated copy of ``obj`` with ``values`` applied; raises ValueError if invalid.
+    """
+    Return a validated copy of ``obj`` with ``values`` applied; raise ValueError if invalid.
 
     Keys are field names, or dotted paths into nested spec dataclasses
     (``plant.K0``); lists for tuple fields (as YAML gives them) are accepted.
@@ -161,12 +170,14 @@ def replace_values(obj: T, values: Mapping[str, Any]) -> T:
 
 
 class Params:
-    """Spec dataclasses declared as parameters on one node, with atomic live updates.
+    """
+    Spec dataclasses declared as parameters on one node, with atomic live updates.
 
     Parameters
     ----------
     node:
         The node that owns the parameters.
+
     """
 
     def __init__(self, node: Node) -> None:
@@ -180,7 +191,8 @@ class Params:
     def declare(
         self, prefix: str, obj: T, key: Optional[str] = None, read_only: bool = False
     ) -> T:
-        """Declare every field of ``obj`` under ``prefix``; return it as read back.
+        """
+        Declare every field of ``obj`` under ``prefix``; return it as read back.
 
         ``obj`` supplies the defaults (e.g. the dataclass defaults, or values
         from a shipped file); ``--ros-args -p``/``--params-file`` overrides
@@ -210,12 +222,13 @@ class Params:
         return result
 
     def get(self, key: str) -> Any:
-        """The current (last accepted) object of group ``key``."""
+        """Return the current (last accepted) object of group ``key``."""
         with self._lock:
             return self._groups[key]
 
     def start(self, check: Optional[Check] = None) -> None:
-        """Accept live changes from now on (call after the last :meth:`declare`).
+        """
+        Accept live changes from now on (call after the last :meth:`declare`).
 
         ``check(candidate)`` gets ``{key: object}`` for every group as it
         would be after the change, and raises ValueError to reject the batch
@@ -225,7 +238,8 @@ class Params:
         self._node.add_on_set_parameters_callback(self._on_set)
 
     def take(self) -> dict[str, Any]:
-        """``{key: new object}`` of the groups changed since the last call (may be empty).
+        """
+        ``{key: new object}`` of the groups changed since the last call (may be empty).
 
         Call it at the top of a sample callback, so that a change takes
         effect between two samples, never in the middle of one.
@@ -255,4 +269,3 @@ class Params:
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
-

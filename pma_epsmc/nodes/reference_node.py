@@ -1,4 +1,5 @@
-"""The ``reference`` node: the paper's sinusoid (eq. 24) and other test references.
+"""
+The ``reference`` node: the paper's sinusoid (eq. 24) and other test references.
 
 Streams ``reference`` (trajectory_msgs/JointTrajectoryPoint) at ``rate_hz``
 with exact velocity and acceleration from :mod:`pma_epsmc.reference`;
@@ -15,78 +16,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Optional, Sequence
 
 from builtin_interfaces.msg import Duration
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..reference import Chirp, MultiSine, Ramp, Reference, Sinusoid, Step
-from ..spec import param, to_mapping
+from ..spec import param
 from .common import EVENT_QOS, SAMPLE_PUB, from_sec, main_for, steady_clock
 from .params import Params
 
 NODE_NAME = "reference"
 
 
-@dataclass(frozen=True)
-class SinusoidShape:
-    """``A sin(2 pi f t + phase) + offset``; defaults: the paper's eq. 24."""
-
-    amplitude: float = param(Sinusoid.amplitude, 0.0, 0.1, "amplitude", "m")
-    frequency: float = param(Sinusoid.frequency, 0.0, 50.0, "frequency", "Hz")
-    offset: float = param(Sinusoid.offset, -0.1, 0.2, "mean position", "m")
-    phase: float = param(Sinusoid.phase, -10.0, 10.0, "phase at t = 0", "rad")
-
-
-@dataclass(frozen=True)
-class StepShape:
-    """A C2-smoothed step from ``initial`` to ``final``."""
-
-    initial: float = param(Step.initial, -0.1, 0.2, "position before the step", "m")
-    final: float = param(Step.final, -0.1, 0.2, "position after the step", "m")
-    t_step: float = param(Step.t_step, 0.0, 1e6, "time the step starts", "s")
-    rise_time: float = param(Step.rise_time, 0.0, 100.0, "duration of the smooth rise", "s")
-
-
-@dataclass(frozen=True)
-class RampShape:
-    """A constant-velocity move from ``initial`` to ``final``."""
-
-    initial: float = param(Ramp.initial, -0.1, 0.2, "start position", "m")
-    final: float = param(Ramp.final, -0.1, 0.2, "end position", "m")
-    t_start: float = param(Ramp.t_start, 0.0, 1e6, "time the ramp starts", "s")
-    velocity: float = param(Ramp.velocity, 0.0, 10.0, "speed of the ramp", "m/s")
-
-
-@dataclass(frozen=True)
-class ChirpShape:
-    """A linear chirp from ``f0`` to ``f1`` over ``duration``."""
-
-    amplitude: float = param(Chirp.amplitude, 0.0, 0.1, "amplitude", "m")
-    f0: float = param(Chirp.f0, 0.0, 50.0, "start frequency", "Hz")
-    f1: float = param(Chirp.f1, 0.0, 50.0, "end frequency", "Hz")
-    duration: float = param(Chirp.duration, 1e-3, 1e6, "sweep duration", "s")
-    offset: float = param(Chirp.offset, -0.1, 0.2, "mean position", "m")
-
-
-@dataclass(frozen=True)
-class MultiSineShape:
-    """A sum of sines (arrays of equal length)."""
-
-    amplitudes: tuple = param(tuple(MultiSine.amplitudes), 0.0, 0.1, "amplitudes", "m")
-    frequencies: tuple = param(tuple(MultiSine.frequencies), 0.0, 50.0, "frequencies", "Hz")
-    phases: tuple = param(tuple(MultiSine.phases), -10.0, 10.0, "phases", "rad")
-    offset: float = param(MultiSine.offset, -0.1, 0.2, "mean position", "m")
-
-
-#: kind -> (parameter group, reference class built from it)
-KINDS: dict[str, tuple[type, Callable[..., Reference]]] = {
-    "sinusoid": (SinusoidShape, Sinusoid),
-    "step": (StepShape, Step),
-    "ramp": (RampShape, Ramp),
-    "chirp": (ChirpShape, Chirp),
-    "multisine": (MultiSineShape, MultiSine),
+#: kind -> reference class; its declared fields are the parameter group ``<kind>.*``.
+KINDS: dict[str, type[Reference]] = {
+    "sinusoid": Sinusoid,
+    "step": Step,
+    "ramp": Ramp,
+    "chirp": Chirp,
+    "multisine": MultiSine,
 }
 
 
@@ -109,25 +59,14 @@ class ReferenceNodeConfig:
     )
 
 
-def build(kind: str, shape: Any) -> Reference:
-    """The reference function of ``kind`` with the parameters ``shape``."""
-    _, cls = KINDS[kind]
-    return cls(**to_mapping(shape))
-
-
-def _duration(t: float) -> Duration:
-    ns = max(int(round(t * 1e9)), 0)
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def point(
     ref: Reference, t: float, time_from_start: Optional[float] = None
 ) -> JointTrajectoryPoint:
-    """The exact point of ``ref`` at reference time ``t`` (time_from_start: ``t`` by default)."""
+    """Return the exact point of ``ref`` at reference time ``t`` (time_from_start: ``t``)."""
     s = ref(t)
     return JointTrajectoryPoint(
         positions=[s.x], velocities=[s.v], accelerations=[s.a],
-        time_from_start=_duration(t if time_from_start is None else time_from_start),
+        time_from_start=from_sec(t if time_from_start is None else time_from_start, Duration),
     )
 
 
@@ -135,7 +74,8 @@ def trajectory_msg(
     ref: Reference, t_ref: float, start_stamp: float, horizon: float, rate_hz: float,
     joint_name: str = "",
 ) -> JointTrajectory:
-    """A window of ``ref`` from reference time ``t_ref`` over ``horizon`` seconds.
+    """
+    Return a window of ``ref`` from reference time ``t_ref`` over ``horizon`` seconds.
 
     The header stamp is ``start_stamp`` (clock time of ``t_ref``); knots carry
     exact positions, velocities and accelerations ``1/rate_hz`` apart.
@@ -154,10 +94,11 @@ class ReferenceNode(Node):
         super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
         self.params = params = Params(self)
         self.cfg: ReferenceNodeConfig = params.declare("", ReferenceNodeConfig(), key="node")
-        self.shapes = {k: params.declare(f"{k}.", group(), key=k)
-                       for k, (group, _) in KINDS.items()}
-        params.start(check=self._check)
-        self.ref = build(self.cfg.kind, self.shapes[self.cfg.kind])
+        self.shapes: dict[str, Reference] = {
+            k: params.declare(f"{k}.", cls(), key=k) for k, cls in KINDS.items()
+        }
+        params.start()
+        self.ref = self.shapes[self.cfg.kind]
         self.steady = steady_clock()
         self._t0 = self._now()
         if self.cfg.mode == "stream":
@@ -174,10 +115,6 @@ class ReferenceNode(Node):
     def _now(self) -> float:
         return self.steady.now().nanoseconds * 1e-9
 
-    def _check(self, cand: Any) -> None:
-        for kind in KINDS:
-            build(kind, cand[kind])  # e.g. MultiSine arrays of different lengths
-
     def _update(self) -> None:
         changed = self.params.take()
         if not changed:
@@ -186,7 +123,7 @@ class ReferenceNode(Node):
             self._t0 = self._now()
         self.cfg = changed.get("node", self.cfg)
         self.shapes.update({k: v for k, v in changed.items() if k in KINDS})
-        self.ref = build(self.cfg.kind, self.shapes[self.cfg.kind])
+        self.ref = self.shapes[self.cfg.kind]
 
     def _stream(self) -> None:
         self._update()

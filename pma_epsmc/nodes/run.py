@@ -1,4 +1,5 @@
-"""``pma-epsmc run NODE [--ros-args ...]``: start one node without ``ros2 run``.
+"""
+``pma-epsmc run NODE [--ros-args ...]``: start one node without ``ros2 run``.
 
 Same node, same arguments as ``ros2 run pma_epsmc NODE --ros-args ...``:
 everything after the node name is handed to the node's ``main`` unchanged.
@@ -20,7 +21,7 @@ Main = Callable[[Optional[Sequence[str]]], int]
 
 
 def node_main(name: str) -> Main:
-    """The ``main(args)`` of node ``name`` (module ``pma_epsmc.nodes.<name>_node``)."""
+    """Return the ``main(args)`` of node ``name`` (module ``pma_epsmc.nodes.<name>_node``)."""
     if name not in NODES:
         raise ValueError(f"unknown node {name!r}; choose from {list(NODES)}")
     return importlib.import_module(f"pma_epsmc.nodes.{name}_node").main

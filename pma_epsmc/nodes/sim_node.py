@@ -1,4 +1,5 @@
-"""The ``sim`` node: the simulated rig (:class:`~pma_epsmc.rig.SimRig`) on ROS topics.
+"""
+The ``sim`` node: the simulated rig (:class:`~pma_epsmc.rig.SimRig`) on ROS topics.
 
 Real-time mode (default): a steady-clock timer steps the rig at ``1/dt`` on
 wall time (catching up missed periods, counted as late) and publishes the
@@ -20,7 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -34,6 +35,7 @@ from .common import (
     SAMPLE_PUB,
     SAMPLE_SUB,
     Window,
+    diagnostics,
     from_sec,
     main_for,
     steady_clock,
@@ -109,7 +111,9 @@ class SimNode(Node):
         if self.cfg.lockstep:
             self.pub_clock = self.create_publisher(Clock, "/clock", SAMPLE_PUB)
             self._pending = from_sec(self.rig.t)
-            self.create_timer(self.cfg.resend_period, self._resend, clock=self.steady)
+            self._resend_timer = self.create_timer(
+                self.cfg.resend_period, self._resend, clock=self.steady
+            )
             self._publish()
         else:
             self._t0 = self._now_steady()
@@ -186,6 +190,7 @@ class SimNode(Node):
             self._step()
             self._pending = from_sec(self.rig.t)
             self._publish()
+            self._resend_timer.reset()  # resend only after a silence
 
     def _resend(self) -> None:
         """Lockstep: publish the pending sample again (lost message, late subscriber)."""
@@ -203,16 +208,10 @@ class SimNode(Node):
             "command_latency_p50_us": f"{self.latency_us.percentile(50):.1f}",
             "command_latency_p99_us": f"{self.latency_us.percentile(99):.1f}",
         }
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK,
-            name=f"{self.get_fully_qualified_name()}: simulated rig",
-            message=values["mode"],
-            hardware_id=self.cfg.joint_name,
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.pub_diag.publish(diagnostics(
+            self, "simulated rig", DiagnosticStatus.OK, values["mode"], self.cfg.joint_name,
+            values,
+        ))
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:

@@ -1,0 +1,45 @@
+# Documented defaults of the reference node, generated from its declarations by
+# `python -m pma_epsmc.nodes.defaults` (test/test_node_config.py checks it).
+# Load with: ros2 run pma_epsmc reference --ros-args --params-file config/reference.yaml
+# One group per reference kind; only the group of `kind` is used.
+/**/reference:
+  ros__parameters:
+    kind: sinusoid
+    mode: stream
+    rate_hz: 100.0
+    horizon: 2.0
+    sinusoid:
+      amplitude: 0.01
+      frequency: 0.3
+      offset: 0.01
+      phase: 0.0
+    step:
+      initial: 0.0
+      final: 0.01
+      t_step: 1.0
+      rise_time: 0.2
+    ramp:
+      initial: 0.0
+      final: 0.02
+      t_start: 1.0
+      velocity: 0.005
+    chirp:
+      amplitude: 0.005
+      f0: 0.1
+      f1: 2.0
+      duration: 20.0
+      offset: 0.01
+    multisine:
+      amplitudes:
+      - 0.004
+      - 0.003
+      - 0.002
+      frequencies:
+      - 0.2
+      - 0.5
+      - 1.1
+      phases:
+      - 0.0
+      - 1.0
+      - 2.0
+      offset: 0.01

@@ -1,0 +1,459 @@
+"""
+``pma-epsmc demo``: the sim, controller and reference nodes over DDS, recorded and measured.
+
+Starts ``sim`` and ``controller`` as separate processes (``pma-epsmc run NODE``,
+the same nodes as ``ros2 run``), waits until the loop is closed, starts
+``reference`` (the paper's eq. 24 by default), records every topic for
+``--duration`` seconds of the reference, stops the nodes (SIGINT, then SIGTERM,
+then SIGKILL after a timeout), writes a rosbag2 MCAP directory, reads it back
+with ``rosbags`` and prints MaxERROR / InteERROR (eq. 25, steady window
+``t >= 1/f``, on the sim's true position) and the latency figures.
+
+The nodes run in their own ROS domain (``--domain-id``; by default one derived
+from the process id, 1-100, printed at start) and discovery is limited to
+this machine unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise, so the
+demo neither sees nor disturbs another ROS system.
+
+The recorder is the one piece of rclpy here: a node in this process that
+subscribes to every topic of the domain (the loop's from the start, others as
+discovered) and keeps ``(receive time, message)`` in memory; the bag is
+written after the run, so recording costs the loop as little as possible.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .experiments import steady_start
+from .paramfile import share_file
+from .recording import (
+    LOOP_TOPICS,
+    format_metrics,
+    loop_metrics,
+    loop_series,
+    named,
+    plot_tracking,
+    read_bag,
+    reference_start_ns,
+    stamp_ns,
+    topic_types,
+    write_bag,
+)
+from .reference import Sinusoid
+
+#: The nodes of the simulated loop, in start order.
+NODES = ("sim", "controller", "reference")
+
+#: Topics recorded reliably (events, logs); the sample-rate ones best effort (no backlog).
+_EVENT_TOPICS = ("/diagnostics", "/rosout", "/parameter_events")
+
+
+def default_domain_id() -> int:
+    """Return a domain for this run: 1-100 from the process id (ports Linux keeps free)."""
+    return 1 + os.getpid() % 100
+
+
+def node_command(name: str, ros_args: Sequence[str] = ()) -> list[str]:
+    """Return the command that starts node ``name``: ``pma-epsmc run NAME --ros-args ...``."""
+    return [sys.executable, "-m", "pma_epsmc.cli", "run", name, "--ros-args", *ros_args]
+
+
+def shipped_params(name: str) -> list[str]:
+    """``--params-file config/<name>.yaml`` when the package ships that file, else nothing."""
+    path = share_file(f"config/{name}.yaml")
+    return ["--params-file", str(path)] if path else []
+
+
+def loop_node_args(controller: str = "epsmc") -> dict[str, list[str]]:
+    """Each node's ROS arguments: the shipped parameter files, and the control law."""
+    args = {name: shipped_params(name) for name in NODES}
+    args["controller"] += ["-p", f"controller:={controller}"]
+    return args
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far (Linux ``/proc``; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _message_class(msgtype: str) -> Any:
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class Recorder:
+    """
+    Subscribes to every topic of a domain and keeps what arrives (see the module docstring).
+
+    ``records[topic]`` holds ``(receive_ns, serialized message)`` (raw: the
+    callback does no more than keep it), ``publish_ns[topic]`` the sender's
+    timestamps, both from the rmw message info (system clock);
+    :meth:`messages` deserializes.
+    """
+
+    def __init__(self, domain_id: int, topics: Mapping[str, str] = LOOP_TOPICS,
+                 discover: bool = True) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("pma_epsmc_demo_recorder", context=self.context,
+                                      start_parameter_services=False)
+        self.records: dict[str, list[tuple[int, bytes]]] = {}
+        self._classes: dict[str, Any] = {}
+        self.publish_ns: dict[str, list[int]] = {}
+        self.types: dict[str, str] = {}
+        self.recording = True
+        self._skip: set[str] = set()
+        for topic, msgtype in topics.items():
+            self._subscribe(topic, msgtype)
+        if discover:
+            self.node.create_timer(0.2, self._discover)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="recorder", daemon=True)
+        self._thread.start()
+
+    def _qos(self, topic: str) -> Any:
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        pubs = [i.qos_profile for i in self.node.get_publishers_info_by_topic(topic)]
+        reliable = topic in _EVENT_TOPICS and all(
+            q.reliability == ReliabilityPolicy.RELIABLE for q in pubs)
+        latched = bool(pubs) and all(
+            q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in pubs)
+        return QoSProfile(
+            depth=1000,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        cls = _message_class(msgtype)
+        records = self.records.setdefault(topic, [])
+        sent = self.publish_ns.setdefault(topic, [])
+        self.types[topic] = msgtype
+
+        self._classes[topic] = cls
+
+        def keep(raw: bytes, info: Mapping[str, Any]) -> None:
+            if self.recording:
+                records.append((info.get("received_timestamp") or time.time_ns(), raw))
+                sent.append(info.get("source_timestamp") or records[-1][0])
+
+        self.node.create_subscription(cls, topic, keep, self._qos(topic), raw=True)
+
+    def _discover(self) -> None:
+        for topic, msgtype in topic_types(self.node.get_topic_names_and_types()).items():
+            if topic not in self.types and topic not in self._skip:
+                try:
+                    self._subscribe(topic, msgtype)
+                except (ImportError, AttributeError, ValueError):
+                    self._skip.add(topic)  # a type this Python cannot import: not recorded
+
+    def _spin(self) -> None:
+        # Not the EventsExecutor: Jazzy's cannot hand message info (the receive time).
+        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+
+    def messages(self, topic: str, last: int = 0, start: int = 0) -> list[tuple[int, Any]]:
+        """Return the messages of ``topic`` (the last ``last``, or from ``start``), decoded."""
+        from rclpy.serialization import deserialize_message
+
+        cls = self._classes.get(topic)
+        return [(t, deserialize_message(raw, cls))
+                for t, raw in self.records.get(topic, [])[-last if last else start:]]
+
+    def count(self, topic: str) -> int:
+        """Messages recorded on ``topic`` so far."""
+        return len(self.records.get(topic, ()))
+
+    def close(self) -> None:
+        """Stop recording and shut the recorder's ROS context down."""
+        self.recording = False
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+@dataclass
+class Child:
+    """One node process and where its output goes."""
+
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+
+@dataclass
+class LoopRun:
+    """What :func:`run_loop` recorded and measured."""
+
+    records: dict[str, list[tuple[int, Any]]]
+    publish_ns: dict[str, list[int]]
+    types: dict[str, str]
+    cpu: dict[str, float]  #: CPU time per wall second while the reference ran, per process
+    stop_notes: list[str] = field(default_factory=list)
+
+
+class LoopError(RuntimeError):
+    """A node failed to start, died, or the loop never closed."""
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        text = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    return "\n".join("    " + line for line in text[-lines:])
+
+
+class Nodes:
+    """The node processes of one run: started one by one, stopped together."""
+
+    def __init__(self, env: Mapping[str, str], log_dir: Path) -> None:
+        self.env = dict(env)
+        self.log_dir = log_dir
+        self.children: list[Child] = []
+
+    def start(self, name: str, ros_args: Sequence[str]) -> Child:
+        """Start node ``name``; its stdout and stderr go to ``<log_dir>/<name>.log``."""
+        log = self.log_dir / f"{name}.log"
+        with open(log, "wb") as fh:
+            proc = subprocess.Popen(node_command(name, ros_args), env=self.env, stdout=fh,
+                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        child = Child(name, proc, log)
+        self.children.append(child)
+        return child
+
+    def check(self, when: str) -> None:
+        """Raise :class:`LoopError` if a node has exited."""
+        for c in self.children:
+            code = c.proc.poll()
+            if code is not None:
+                raise LoopError(f"node {c.name} exited with code {code} {when}; "
+                                f"the end of {c.log}:\n{_tail(c.log)}")
+
+    def stop(self, timeout: float) -> list[str]:
+        """SIGINT every node, then SIGTERM, then SIGKILL, ``timeout`` apart; notes on those."""
+        notes = []
+        for sig, label in ((signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM"),
+                           (signal.SIGKILL, "SIGKILL")):
+            alive = [c for c in reversed(self.children) if c.proc.poll() is None]
+            if not alive:
+                break
+            if sig != signal.SIGINT:
+                notes.append(f"{', '.join(c.name for c in alive)} still running "
+                             f"{timeout:g} s after the last signal; sending {label}")
+            for c in alive:
+                c.proc.send_signal(sig)
+            deadline = time.monotonic() + timeout
+            for c in alive:
+                try:
+                    c.proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+                except subprocess.TimeoutExpired:
+                    pass
+        return notes
+
+
+def _wait_for(cond: Callable[[], bool], nodes: Nodes, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        nodes.check(f"while waiting for {what}")
+        if time.monotonic() > deadline:
+            raise LoopError(f"no {what} within {timeout:g} s (see the logs in {nodes.log_dir})")
+        time.sleep(0.05)
+
+
+def _progress_line(rec: Recorder, t: float) -> str:
+    """One line on how the run is going: samples so far, recent error and latency."""
+    truth = rec.messages("/sim/true_state", 200)
+    state = rec.messages("/controller/state", 200)
+    cmds = rec.messages("/pressure_command", 1000)
+    xs = {stamp_ns(m): named(m, "x") for _, m in truth}
+    errs = [abs(named(m, "xd") - xs[stamp_ns(m)]) for _, m in state if stamp_ns(m) in xs]
+    lat = [(log - stamp_ns(m)) * 1e-6 for log, m in cmds]
+    err = f"{max(errs) * 1e3:6.3f} mm" if errs else "   n/a"
+    p50 = f"{np.percentile(lat, 50):.2f} ms" if lat else "n/a"
+    return (f"  t = {t:5.1f} s  joint_state {rec.count('/joint_state'):6d}  "
+            f"|xd - x| recent max {err}  latency p50 {p50}")
+
+
+def run_loop(
+    domain_id: int, duration: float, log_dir: Path, node_args: Mapping[str, Sequence[str]],
+    startup_timeout: float = 30.0, stop_timeout: float = 3.0, progress: float = 2.0,
+    say: Callable[[str], None] = print,
+) -> LoopRun:
+    """
+    Run sim + controller, then reference for ``duration`` s; return what was recorded.
+
+    ``node_args`` gives each node's ROS arguments (``-p``, ``--params-file``).
+    Raises :class:`LoopError` if a node fails to start or dies, or the loop
+    does not close within ``startup_timeout``.
+    """
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE",
+                          env["ROS_AUTOMATIC_DISCOVERY_RANGE"])
+    rec = Recorder(domain_id)
+    nodes = Nodes(env, log_dir)
+    notes: list[str] = []
+    cpu: dict[str, float] = {}
+    try:
+        for name in NODES[:2]:
+            nodes.start(name, node_args.get(name, ()))
+        say(f"started sim and controller (ROS_DOMAIN_ID={domain_id}); waiting for the loop")
+        loop_topics = [t for t in LOOP_TOPICS if t not in ("/reference", "/diagnostics")]
+        _wait_for(lambda: all(rec.count(t) for t in loop_topics), nodes, startup_timeout,
+                  "pressure_command answering joint_state (all of " + ", ".join(loop_topics)
+                  + " recorded)")
+        nodes.start(NODES[2], node_args.get(NODES[2], ()))
+        started: list[int] = []
+        seen = [0]
+
+        def following() -> bool:
+            # The new ~/state samples, after the last one seen (still the hold if no start).
+            if not rec.count("/reference"):
+                return False
+            states = rec.messages("/controller/state", start=max(seen[0] - 1, 0))
+            seen[0] += max(len(states) - 1, 0)
+            t = reference_start_ns(states)
+            started.extend([t] if t is not None else [])
+            return bool(started)
+
+        _wait_for(following, nodes, startup_timeout, "the controller following the reference")
+        t_ref0 = started[0] * 1e-9
+        say(f"loop closed, reference started; tracking for {duration:g} s")
+        pids = {c.name: c.proc.pid for c in nodes.children}
+        pids["recorder"] = os.getpid()
+        cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
+        wall0 = time.monotonic()
+        next_line = time.time() + progress
+        while time.time() < t_ref0 + duration + 0.05:
+            time.sleep(0.02)
+            nodes.check("during the run")
+            if progress > 0 and time.time() >= next_line:
+                next_line += progress
+                say(_progress_line(rec, time.time() - t_ref0))
+        wall = time.monotonic() - wall0
+        cpu = {k: (cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()}
+        rec.recording = False
+    finally:
+        rec.recording = False
+        notes = nodes.stop(stop_timeout)
+        rec.close()
+    records = {t: rec.messages(t) for t in rec.records}
+    return LoopRun(records, rec.publish_ns, rec.types, cpu, notes)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pma-epsmc demo``."""
+    parser.add_argument("--duration", type=float, default=20.0,
+                        help="seconds of tracking after the reference starts (default 20)")
+    parser.add_argument("--out", default="demo_out", metavar="DIR",
+                        help="output directory: bag, plot, metrics, node logs (default demo_out)")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS_DOMAIN_ID of the run (default: 1-100 from the process id)")
+    parser.add_argument("--controller", default="epsmc",
+                        help="control law of the controller node (default epsmc)")
+    parser.add_argument("--startup-timeout", type=float, default=30.0,
+                        help="seconds for the nodes to come up and close the loop")
+    parser.add_argument("--stop-timeout", type=float, default=3.0,
+                        help="seconds between SIGINT, SIGTERM and SIGKILL at the end")
+    parser.add_argument("--progress", type=float, default=2.0,
+                        help="seconds between progress lines (0: none)")
+    parser.add_argument("--no-plot", action="store_true", help="do not save the tracking plot")
+
+
+def _next_bag_dir(out: Path) -> Path:
+    """``out/bag`` if free, else ``out/bag_2``, ``out/bag_3``... (rosbag2 never overwrites)."""
+    path, k = out / "bag", 1
+    while path.exists():
+        k += 1
+        path = out / f"bag_{k}"
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; 0 when the loop ran, the bag reads back and the figures are finite."""
+    domain = default_domain_id() if args.domain_id is None else args.domain_id
+    if not 0 <= domain <= 232:
+        print("pma-epsmc demo: --domain-id must be in 0..232 (0..101 on Linux)", file=sys.stderr)
+        return 2
+    if args.duration <= steady_start(Sinusoid()):
+        print(f"pma-epsmc demo: --duration must exceed the steady window start "
+              f"({steady_start(Sinusoid()):.2f} s)", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    t0 = time.monotonic()
+    try:
+        loop = run_loop(domain, args.duration, out / "logs", loop_node_args(args.controller),
+                        args.startup_timeout, args.stop_timeout, args.progress)
+    except LoopError as exc:
+        print(f"pma-epsmc demo: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("pma-epsmc demo: interrupted; nodes stopped, nothing written", file=sys.stderr)
+        return 130
+    for note in loop.stop_notes:
+        print(f"warning: {note}", file=sys.stderr)
+    bag = write_bag(_next_bag_dir(out), loop.records, loop.types, loop.publish_ns)
+    try:
+        back, types = read_bag(bag)
+    except Exception as exc:  # any failure of the independent reader is the finding
+        print(f"pma-epsmc demo: rosbags cannot read {bag}: {exc}", file=sys.stderr)
+        return 1
+    counts = {t: len(v) for t, v in back.items()}
+    print(f"wrote {bag} ({sum(counts.values())} messages on {len(counts)} topics; "
+          f"read back with rosbags)")
+    for topic in sorted(counts):
+        print(f"  {topic:28s} {types[topic]:40s} {counts[topic]:7d}")
+    t_steady = steady_start(Sinusoid())
+    try:
+        metrics = loop_metrics(back, t_steady, args.duration)
+    except ValueError as exc:
+        print(f"pma-epsmc demo: cannot measure the run: {exc}", file=sys.stderr)
+        return 1
+    metrics["cpu_per_wall_second"] = loop.cpu
+    metrics["domain_id"] = domain
+    metrics["controller"] = args.controller
+    print(format_metrics(metrics))
+    print("CPU per wall second: " + ", ".join(f"{k} {v:.2f}" for k, v in loop.cpu.items()))
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
+    if not args.no_plot:
+        png = plot_tracking(loop_series(back), t_steady, out / "tracking.png",
+                            f"{args.controller.upper()} over DDS: the paper's reference (eq. 24)")
+        print(f"wrote {png}")
+    print(f"demo: {time.monotonic() - t0:.1f} s wall; metrics in {out / 'metrics.json'}")
+    keys = ("max_error_m", "mean_abs_error_m", "latency_p50_s", "latency_p99_s")
+    finite = all(math.isfinite(metrics[k]) for k in keys)
+    return 0 if finite else 1

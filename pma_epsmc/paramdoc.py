@@ -1,0 +1,200 @@
+"""
+Generate ``docs/parameters.md`` from the parameter declarations.
+
+``python -m pma_epsmc.paramdoc`` rewrites the file; ``--check`` only tells
+(exit code 1) whether the committed file is stale.  Every table comes from
+the declaring dataclass (:func:`pma_epsmc.spec.param`); parameter names are
+the ones ROS sees, prefix plus field, with nested spec dataclasses named
+``<field>.<name>`` by the nodes' own rule (:mod:`pma_epsmc.nodes.params`).
+
+The node configurations live in the node modules, which import rclpy: they
+are looked up lazily by module and class name (:data:`NODE_CLASSES`), so
+generating the file needs rclpy, importing this module does not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Optional, Sequence
+
+from .config import GAINS_FILE, MODEL_FILE, RIG_FILE
+from .spec import ParamSpec, markdown_rows
+
+#: The generated file, relative to the checkout.
+DOC_FILE = "docs/parameters.md"
+
+#: Where the dataclasses declared by the nodes are found (``module:name``).
+NODE_CLASSES = {
+    "ControllerFiles": "pma_epsmc.nodes.controller_node:ControllerFiles",
+    "ControllerNodeConfig": "pma_epsmc.nodes.controller_node:ControllerNodeConfig",
+    "SimNodeConfig": "pma_epsmc.nodes.sim_node:SimNodeConfig",
+    "ReferenceNodeConfig": "pma_epsmc.nodes.reference_node:ReferenceNodeConfig",
+    "reference KINDS": "pma_epsmc.nodes.reference_node:KINDS",
+    "DriverParams": "pma_epsmc.driver.config:DriverParams",
+    "flatten": "pma_epsmc.nodes.params:_flatten",
+}
+
+
+@dataclass(frozen=True)
+class Group:
+    """One spec dataclass as declared on a node (or read by a tool) under a prefix."""
+
+    cls: type
+    prefix: str = ""
+    read_only: bool = False
+
+
+@dataclass(frozen=True)
+class Section:
+    """A node, or a tool, and the groups of parameters it declares."""
+
+    title: str
+    intro: str
+    groups: tuple[Group, ...]
+    ros: bool = True
+
+
+def lookup(key: str) -> Any:
+    """Import ``module:name`` of :data:`NODE_CLASSES` entry ``key``."""
+    module, _, name = NODE_CLASSES[key].partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def sections() -> list[Section]:
+    """Every node and tool with its parameter groups, in the order of the docs."""
+    from .controllers import REGISTRY, LoopConfig
+    from .experiments import Push, Recovery
+    from .identify import Excitation, FitOptions
+    from .model import PmaModel
+    from .rig import RigParams
+    from .safety import SafetyConfig
+    from .tune import TuneSettings
+
+    controller = (
+        Group(lookup("ControllerFiles")),
+        Group(lookup("ControllerNodeConfig")),
+        Group(LoopConfig, "loop."),
+        Group(SafetyConfig, "safety."),
+        Group(PmaModel, "model."),
+        *(Group(cls.Gains, f"{name}.") for name, cls in REGISTRY.items()),
+    )
+    kinds = lookup("reference KINDS")
+    return [
+        Section(
+            "controller",
+            "One control law on `joint_state`, answering on `pressure_command`. The defaults "
+            f"of `loop.*`, `safety.*` and the gains come from `{GAINS_FILE}` (or `gains_file`), "
+            f"those of `model.*` from `{MODEL_FILE}` (or `model_file`); the tables give the "
+            "declared defaults that apply where a file is silent.",
+            controller,
+        ),
+        Section(
+            "sim",
+            "The simulated rig. Its `plant.*`, `valve.*`, `sensor.*` and rig-level values are "
+            f"read-only and default to `{RIG_FILE}` (or `rig_file`); a file with the same keys "
+            "is what `--plant FILE` takes in `pma-epsmc bench`, `tune` and `identify`.",
+            (Group(lookup("SimNodeConfig")), Group(RigParams, read_only=True)),
+        ),
+        Section(
+            "reference",
+            "The reference set-points: `kind` selects the function of `pma_epsmc.reference`, "
+            "each function's parameters are a group (the same keys in the core).",
+            (
+                Group(lookup("ReferenceNodeConfig")),
+                *(Group(cls, f"{kind}.") for kind, cls in kinds.items()),
+            ),
+        ),
+        Section(
+            "driver",
+            "The hardware (or emulated) rig on the same topics as `sim`; "
+            "`config/driver.yaml` documents the defaults.",
+            (Group(lookup("DriverParams")),),
+        ),
+        Section(
+            "pma-epsmc tune, identify, bench",
+            "Settings of the offline tools (keyword arguments of the pure core; some are "
+            "command-line options, see `pma-epsmc COMMAND --help`).",
+            (Group(TuneSettings), Group(Excitation), Group(FitOptions), Group(Recovery),
+             Group(Push)),
+            ros=False,
+        ),
+    ]
+
+
+def parameters(group: Group) -> Iterator[tuple[str, ParamSpec]]:
+    """Yield ``(name as ROS sees it, declaration)`` for every parameter of ``group``."""
+    flatten = lookup("flatten")
+    for name, (spec, _) in flatten(group.cls(), group.prefix).items():
+        yield name, dataclasses.replace(spec, read_only=True) if group.read_only else spec
+
+
+def _summary(cls: type) -> str:
+    doc = (cls.__doc__ or "").strip()
+    return doc.split("\n\n")[0].replace("\n", " ").strip()
+
+
+def _heading(group: Group, names: Sequence[str], ros: bool) -> str:
+    if not ros:
+        return f"### `{group.cls.__module__}.{group.cls.__qualname__}`"
+    inner = [name[len(group.prefix):] for name in names]
+    nested = sorted({name.split(".")[0] for name in inner if "." in name})
+    where = f"`{group.prefix}*`" if group.prefix else "top level"
+    if nested:
+        where += " and " + ", ".join(f"`{n}.*`" for n in nested)
+    return f"### {where}: `{group.cls.__module__}.{group.cls.__qualname__}`"
+
+
+def render() -> str:
+    """Return the whole text of ``docs/parameters.md``."""
+    out = [
+        "# Parameters",
+        "",
+        "Generated by `python -m pma_epsmc.paramdoc` from the declarations in the code "
+        "(`pma_epsmc.spec.param`): do not edit by hand.",
+        "",
+        "ROS parameter types are static: a float parameter takes `30.0`, not `30`; a tuple "
+        "is a double array. Ranges are inclusive; read-only parameters can only be set at "
+        "start (`--ros-args -p NAME:=VALUE` or `--params-file FILE`). Live changes "
+        "(`ros2 param set`) are validated as a whole and apply between two samples.",
+    ]
+    for sec in sections():
+        out += ["", f"## Node `{sec.title}`" if sec.ros else f"## {sec.title}", "", sec.intro]
+        for group in sec.groups:
+            rows = list(parameters(group))
+            heading = _heading(group, [name for name, _ in rows], sec.ros)
+            out += ["", heading, "", _summary(group.cls), "", markdown_rows(rows)]
+    return "\n".join(out) + "\n"
+
+
+def doc_path(root: Optional[Path] = None) -> Path:
+    """Return where the docs file is in the checkout (``root``: its top)."""
+    return (root or Path(__file__).resolve().parents[1]) / DOC_FILE
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Write the docs file, or with ``--check`` report whether it is stale."""
+    parser = argparse.ArgumentParser(prog="python -m pma_epsmc.paramdoc",
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument("--out", type=Path, default=doc_path(), help="file to write")
+    parser.add_argument("--check", action="store_true",
+                        help="do not write; exit 1 if the file differs from the declarations")
+    args = parser.parse_args(argv)
+    text = render()
+    if args.check:
+        current = args.out.read_text() if args.out.is_file() else ""
+        if current != text:
+            print(f"{args.out} is stale: run python -m pma_epsmc.paramdoc", file=sys.stderr)
+            return 1
+        return 0
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""The shipped parameter files: generated from the declarations, loadable as they are."""
+
+from pathlib import Path
+
+import pytest
+from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
+from rosharness import Graph
+
+from pma_epsmc.nodes import defaults
+from pma_epsmc.nodes.controller_node import ControllerNode
+from pma_epsmc.nodes.params import ros_values
+from pma_epsmc.nodes.reference_node import ReferenceNode
+from pma_epsmc.nodes.sim_node import SimNode
+
+DOMAIN = 16
+ROOT = Path(__file__).resolve().parents[1]
+NODES = {"controller": ControllerNode, "sim": SimNode, "reference": ReferenceNode}
+
+
+def declared(node):
+    """Return ``{parameter: default}`` as ``node`` declares them (no file involved)."""
+    return {k: v for prefix, obj in defaults.node_groups(node)
+            for k, v in ros_values(prefix, obj).items()}
+
+
+@pytest.fixture(scope="module")
+def graph():
+    g = Graph(DOMAIN)
+    yield g
+    g.close()
+
+
+@pytest.mark.parametrize("node", defaults.FILES)
+def test_committed_file_equals_the_generated_one(node):
+    assert (ROOT / defaults.FILES[node]).read_text(encoding="utf-8") == defaults.render(node)
+
+
+@pytest.mark.parametrize("node", defaults.FILES)
+def test_file_parses_with_rclpy_to_the_declared_defaults_and_types(node):
+    path = str(ROOT / defaults.FILES[node])
+    params = parameter_dict_from_yaml_file(path)  # the single node entry's parameters
+    values = {k: parameter_value_to_python(v.value) for k, v in params.items()}
+    expected = declared(node)
+    assert values == expected
+    assert {k: type(v) for k, v in values.items()} == {k: type(v) for k, v in expected.items()}
+
+
+@pytest.mark.parametrize("node", defaults.FILES)
+def test_node_started_with_the_file_has_the_declared_defaults(graph, node):
+    path = str(ROOT / defaults.FILES[node])
+    started = graph.start(NODES[node], namespace=f"/{node}_file",
+                          args=["--ros-args", "--params-file", path])
+    expected = declared(node)
+    got = graph.get_params(started.get_fully_qualified_name(), *expected)
+    assert got == expected
+
+
+def test_check_mode_reports_a_stale_file(tmp_path):
+    (tmp_path / "config").mkdir()
+    assert defaults.main([str(tmp_path)]) == 0
+    assert defaults.main(["--check", str(tmp_path)]) == 0
+    (tmp_path / defaults.FILES["sim"]).write_text("/**/sim: {ros__parameters: {}}\n")
+    assert defaults.main(["--check", str(tmp_path)]) == 1

@@ -1,0 +1,168 @@
+"""
+The controller node's safety behaviour over DDS, with the probe as its position sensor.
+
+Sensor dropout, e-stop latch and reset, enable/disable and start-up, as
+observed on ``pressure_command``, ``~/state``, ``/diagnostics`` and the
+services.  Bounds in time are the documented ones plus :data:`STALL` for a
+shared, loaded machine that stalls whole processes now and then.
+"""
+
+import pytest
+from rosharness import Feed, Graph, settle, stamp_of, wait_for
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectoryPoint
+
+from pma_epsmc.nodes.controller_node import STATE_FIELDS, ControllerNode
+
+DOMAIN = 11
+P_MIN = 5.0e3
+PERIOD = 0.002  # the probe's sample period
+TIMEOUT = 0.1  # safety.sensor_timeout in these tests
+STALL = 0.3
+NODE = "/controller"
+
+
+@pytest.fixture
+def graph():
+    g = Graph(DOMAIN)
+    yield g
+    g.close()
+
+
+def start(graph, y=0.0, **params):
+    """Start a controller and a sensor feed at ``y``; wait for answers; return both and records."""
+    values = {"diagnostics_period": 0.05, "safety.sensor_timeout": TIMEOUT}
+    values.update(params)
+    commands = graph.collect(FluidPressure, "pressure_command", depth=10000)
+    states = graph.collect(JointState, "controller/state", depth=10000)
+    node = graph.start(ControllerNode, **values)
+    feed = Feed(graph, y, PERIOD)
+    wait_for(lambda: len(commands) > 5, "samples answered")
+    return node, feed, commands, states
+
+
+def push_reference(graph, x):
+    """Send a set-point well above the measured position: the law raises the pressure."""
+    pub = graph.publisher(JointTrajectoryPoint, "reference")
+    graph.wait_matched(pub, "reference")
+    pub.publish(JointTrajectoryPoint(positions=[x]))
+
+
+def wait_pressure_above(commands, p):
+    """Wait until the law has raised the command above ``p``."""
+    wait_for(lambda: commands and commands[-1].fluid_pressure > p, f"a command above {p} Pa")
+
+
+def test_sensor_dropout_vents_within_the_timeout_and_one_period(graph):
+    _, feed, commands, _ = start(graph)
+    push_reference(graph, 0.02)
+    wait_pressure_above(commands, 2 * P_MIN)
+    last = feed.stop()
+    safe = wait_for(lambda: [m for m in commands if stamp_of(m) > last], "the safe command")[0]
+    assert safe.fluid_pressure == P_MIN
+    assert TIMEOUT <= stamp_of(safe) - last <= TIMEOUT + PERIOD + STALL
+
+
+def test_sensor_dropout_is_an_error_on_diagnostics(graph):
+    _, feed, _, _ = start(graph)
+    feed.stop()
+    values = graph.wait_diag(NODE, lambda d: d["mode"] == "timeout", "a timeout status")
+    assert values["level"] == "2"  # ERROR
+    assert int(values["sensor_timeouts"]) == 1
+
+
+def test_sensor_dropout_with_hold_keeps_the_applied_command(graph):
+    _, feed, commands, _ = start(graph, **{"safety.timeout_action": "hold"})
+    push_reference(graph, 0.02)
+    wait_pressure_above(commands, 2 * P_MIN)
+    last = feed.stop()
+    held = [m for m in commands if stamp_of(m) <= last][-1].fluid_pressure
+    safe = wait_for(lambda: [m for m in commands if stamp_of(m) > last], "the safe command")[0]
+    assert safe.fluid_pressure == held
+
+
+def test_samples_resuming_end_the_sensor_fault(graph):
+    _, feed, _, states = start(graph)
+    feed.stop()
+    graph.wait_diag(NODE, lambda d: d["mode"] == "timeout", "a timeout status")
+    n = len(states)
+    feed.running = True
+    graph.wait_diag(NODE, lambda d: d["mode"] == "running", "running again")
+    wait_for(lambda: len(states) > n, "the law running again")
+
+
+def test_reset_after_timeout_keeps_the_fault_latched_until_reset(graph):
+    _, feed, commands, states = start(graph, **{"safety.reset_after_timeout": True})
+    feed.stop()
+    graph.wait_diag(NODE, lambda d: d["mode"] == "timeout", "a timeout status")
+    feed.running = True
+    wait_for(lambda: len(feed.stamps) > 50, "samples flowing again")
+    settle()
+    n = len(states)
+    assert graph.diag(NODE)["mode"] == "timeout"
+    assert commands[-1].fluid_pressure == P_MIN
+    response = graph.call(Trigger, "controller/reset", Trigger.Request())
+    assert response.success
+    wait_for(lambda: len(states) > n, "the law running after the reset")
+
+
+def test_estop_vents_at_once(graph):
+    _, _, commands, _ = start(graph)
+    push_reference(graph, 0.02)
+    wait_pressure_above(commands, 2 * P_MIN)
+    pub = graph.publisher(Bool, "estop")
+    graph.wait_matched(pub, "estop")
+    n = len(commands)
+    pub.publish(Bool(data=True))
+    wait_for(lambda: any(m.fluid_pressure == P_MIN for m in commands[n:]), "the vent")
+    settle()
+    after = [m.fluid_pressure for m in commands[n:]]
+    vent = after.index(P_MIN)
+    assert after[vent:] == [P_MIN] * (len(after) - vent)  # no ramp: p_min from the first
+
+
+def test_estop_stays_latched_until_reset(graph):
+    _, _, commands, states = start(graph)
+    pub = graph.publisher(Bool, "estop")
+    graph.wait_matched(pub, "estop")
+    pub.publish(Bool(data=True))
+    graph.wait_diag(NODE, lambda d: d["mode"] == "estop", "an e-stop status")
+    pub.publish(Bool(data=False))  # releasing the button is not a reset
+    refused = graph.call(SetBool, "controller/enable", SetBool.Request(data=True))
+    assert not refused.success and "reset" in refused.message
+    settle()
+    assert graph.diag(NODE)["mode"] == "estop"
+    assert all(m.fluid_pressure == P_MIN for m in commands[-20:])
+    assert graph.call(Trigger, "controller/reset", Trigger.Request()).success
+    n = len(states)
+    assert graph.call(SetBool, "controller/enable", SetBool.Request(data=True)).success
+    wait_for(lambda: len(states) > n, "the law running after reset and enable")
+
+
+def test_disable_ramps_the_command_down_without_a_jump(graph):
+    _, _, commands, _ = start(graph, **{"safety.rate_limit": 1.0e6})
+    push_reference(graph, 0.02)
+    wait_pressure_above(commands, 5 * P_MIN)
+    n = len(commands)
+    assert graph.call(SetBool, "controller/enable", SetBool.Request(data=False)).success
+    wait_for(lambda: commands[-1].fluid_pressure == P_MIN, "the command back at p_min")
+    after = commands[n - 1:]
+    for a, b in zip(after, after[1:]):
+        assert abs(b.fluid_pressure - a.fluid_pressure) <= 1.0e6 * (
+            stamp_of(b) - stamp_of(a)) + 1e-6
+
+
+def test_enable_starts_from_the_applied_command_and_the_measured_position(graph):
+    _, feed, commands, states = start(graph, 0.012, enable_on_start=False)
+    settle(0.1)
+    n = len(states)
+    assert n == 0  # disabled: the law does not run
+    assert graph.call(SetBool, "controller/enable", SetBool.Request(data=True)).success
+    wait_for(lambda: len(states) > n, "the law running")
+    first = dict(zip(STATE_FIELDS, states[n].position))
+    assert first["proxy"] == pytest.approx(0.012)
+    assert first["xd"] == pytest.approx(0.012)  # no reference yet: hold where it is
+    answered = [m for m in commands if stamp_of(m) == stamp_of(states[n])]
+    assert answered and answered[0].fluid_pressure == P_MIN

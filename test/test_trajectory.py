@@ -1,0 +1,127 @@
+"""Trajectories and set-point streams from messages, in plain Python."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pma_epsmc.reference import RefSample, Sinusoid
+from pma_epsmc.trajectory import SetpointStream, Trajectory
+
+SINE = Sinusoid(amplitude=0.01, frequency=1.0, offset=0.01)
+KNOTS = np.linspace(0.0, 2.0, 41)
+
+
+def sampled(with_v=True, with_a=True):
+    refs = [SINE(t) for t in KNOTS]
+    return Trajectory(KNOTS, [r.x for r in refs], [r.v for r in refs] if with_v else None,
+                      [r.a for r in refs] if with_a else None)
+
+
+def test_trajectory_passes_through_its_knots():
+    traj = sampled()
+    for t in KNOTS[:-1]:
+        assert traj(t).x == pytest.approx(SINE(t).x, abs=1e-15)
+
+
+def test_quintic_trajectory_matches_the_exact_derivatives_between_knots():
+    traj = sampled()
+    assert traj.quintic
+    for t in np.linspace(0.01, 1.99, 97):
+        got, want = traj(t), SINE(t)
+        assert got.x == pytest.approx(want.x, abs=1e-8)
+        assert got.v == pytest.approx(want.v, abs=1e-6)
+        assert got.a == pytest.approx(want.a, abs=1e-3)
+
+
+def test_cubic_trajectory_from_positions_and_velocities_is_close():
+    traj = sampled(with_a=False)
+    assert not traj.quintic
+    assert max(abs(traj(t).x - SINE(t).x) for t in np.linspace(0.01, 1.99, 97)) < 1e-6
+
+
+def test_spline_from_positions_alone_has_continuous_acceleration():
+    traj = sampled(with_v=False, with_a=False)
+    for t in KNOTS[1:-1]:
+        assert traj(t - 1e-9).a == pytest.approx(traj(t + 1e-9).a, abs=1e-4)
+
+
+def test_trajectory_holds_its_ends_at_rest():
+    traj = sampled()
+    assert traj(-1.0) == RefSample(SINE(0.0).x)
+    assert traj(5.0) == RefSample(traj(2.0).x)
+
+
+def test_trajectory_can_be_sampled_out_of_order():
+    traj = sampled()
+    forward = [traj(t) for t in (0.3, 1.7)]
+    assert [traj(t) for t in (1.7, 0.3)] == forward[::-1]
+
+
+@pytest.mark.parametrize("times, positions, match", [
+    ([], [], "non-empty"),
+    ([0.0, 1.0], [0.0], "same length"),
+    ([0.0, 1.0, 1.0], [0.0, 0.0, 0.0], "strictly increasing"),
+    ([0.0, 1.0], [0.0, math.nan], "non-finite"),
+])
+def test_bad_trajectory_is_rejected(times, positions, match):
+    with pytest.raises(ValueError, match=match):
+        Trajectory(times, positions)
+
+
+def test_accelerations_without_velocities_are_rejected():
+    with pytest.raises(ValueError, match="need velocities"):
+        Trajectory([0.0, 1.0], [0.0, 0.0], None, [0.0, 0.0])
+
+
+def test_derivatives_of_the_wrong_length_are_rejected():
+    with pytest.raises(ValueError, match="one value per knot"):
+        Trajectory([0.0, 1.0], [0.0, 0.0], [0.0])
+
+
+def test_non_finite_velocity_is_rejected():
+    with pytest.raises(ValueError, match="non-finite"):
+        Trajectory([0.0, 1.0], [0.0, 0.0], [0.0, math.inf])
+
+
+def test_stream_starts_at_rest_where_it_is_reset():
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(0.012)
+    assert stream.sample(0.0) == pytest.approx(RefSample(0.012))
+
+
+def test_stream_of_positions_alone_settles_on_the_setpoint():
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(0.0)
+    stream.push(0.0, 0.02)
+    xs = [stream.sample(k * 1e-3) for k in range(5000)]
+    assert xs[-1].x == pytest.approx(0.02, abs=1e-4)
+    assert xs[-1].v == pytest.approx(0.0, abs=1e-4)
+
+
+def test_stream_of_positions_alone_moves_by_a_fraction_of_a_step_per_period():
+    # the observer's direct gain: about 7 % of a step in the first period at 2 Hz
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(0.0)
+    stream.push(0.0, 0.02)
+    xs = [stream.sample(k * 1e-3).x for k in range(5000)]
+    assert max(abs(b - a) for a, b in zip([0.0] + xs, xs)) < 0.1 * 0.02
+
+
+def test_stream_with_derivatives_extrapolates_them_exactly():
+    stream = SetpointStream(2.0, 1e-3)
+    stream.push(1.0, 0.01, 0.1, 2.0)
+    assert stream.sample(1.01) == pytest.approx(RefSample(0.01 + 0.001 + 1e-4, 0.12, 2.0))
+
+
+def test_stream_holds_where_the_extrapolation_ends_after_the_horizon():
+    stream = SetpointStream(2.0, 1e-3, horizon=0.1)
+    stream.push(0.0, 0.01, 0.1, 0.0)
+    assert stream.sample(5.0) == pytest.approx(RefSample(0.02))
+
+
+def test_stream_differentiates_given_velocities_for_a_missing_acceleration():
+    stream = SetpointStream(2.0, 1e-3)
+    stream.push(0.0, 0.0, 0.0)
+    stream.push(0.1, 0.0, 0.01)
+    assert stream.sample(0.1).a == pytest.approx(0.1)
