@@ -1,14 +1,20 @@
-"""DAQ backends: the real missing-library/-package/-device errors, and the data paths at
-each library's boundary against fakes that are named as such."""
+"""
+DAQ backends: the real missing-library, -package and -device errors.
+
+And the data paths at each library's boundary, against fakes named as such.
+"""
 
 import ctypes
 import ctypes.util
+import errno
 import importlib.util
 import os
 import tty
 import types
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pma_epsmc.driver.backend import BackendError, BackendUnavailable
 from pma_epsmc.driver.chain import ValveLimits
@@ -20,9 +26,12 @@ from pma_epsmc.driver.serial_backend import SerialBackend, SerialParams
 
 HAVE_LIBCOMEDI = ctypes.util.find_library("comedi") is not None
 HAVE_NIDAQMX = importlib.util.find_spec("nidaqmx") is not None
+NO_LIBCOMEDI = "libcomedi0 is not installed (Debian: apt-get install libcomedi0)"
+#: A device file no machine has: libcomedi's own open fails on it.
+ABSENT_DEVICE = "/dev/comedi97"
 
 
-# --- comedi: real library -------------------------------------------------------------
+# --- comedi: the real library -----------------------------------------------------------
 
 
 def test_comedi_missing_library_is_a_clear_error():
@@ -36,17 +45,31 @@ def test_comedi_backend_without_libcomedi_is_unavailable():
         ComediBackend(ComediParams()).open()
 
 
-@pytest.mark.skipif(not HAVE_LIBCOMEDI, reason="libcomedi0 is not installed")
-def test_comedi_missing_device_is_a_clear_error():
-    with pytest.raises(BackendUnavailable, match="ni_pcimio"):
-        ComediBackend(ComediParams(device="/dev/comedi97")).open()
+@pytest.mark.skipif(not HAVE_LIBCOMEDI, reason=NO_LIBCOMEDI)
+def test_comedi_real_library_binds_every_call():
+    lib = load_library()
+    assert lib.comedi_strerror(errno.ENOENT).decode() == os.strerror(errno.ENOENT)
+
+
+@pytest.mark.skipif(not HAVE_LIBCOMEDI, reason=NO_LIBCOMEDI)
+@pytest.mark.skipif(os.path.exists(ABSENT_DEVICE), reason=f"{ABSENT_DEVICE} exists here")
+def test_comedi_missing_device_is_a_clear_error_from_the_real_library():
+    backend = ComediBackend(ComediParams(device=ABSENT_DEVICE))
+    with pytest.raises(BackendUnavailable) as raised:
+        backend.open()
+    message = str(raised.value)
+    assert f"comedi_open({ABSENT_DEVICE})" in message
+    assert os.strerror(errno.ENOENT) in message and "modprobe ni_pcimio" in message
+    with pytest.raises(BackendError, match="not open"):
+        backend.write_valve_voltage(0.0)
 
 
 # --- comedi: data path against a fake at the library boundary ---------------------------
 
 
 class FakeLibcomedi:
-    """FAKE libcomedi: the bound functions over an AI value and an AO register in memory.
+    """
+    FAKE libcomedi: the bound functions over an AI value and an AO register in memory.
 
     PCI-6025E shapes: AI subdevice 0 (12 bit, range 1 = +-5 V), AO subdevice 1
     (12 bit, range 0 = +-10 V).  Only the call signatures the binding uses.
@@ -114,6 +137,28 @@ def test_comedi_reads_volts_through_to_phys(fake_comedi):
     lib, backend = fake_comedi
     lib.ai_raw = 3071
     assert backend.read_position_voltage() == pytest.approx(-5.0 + 10.0 * 3071 / 4095)
+
+
+class FakeLibcomediRealConversions(FakeLibcomedi):
+    """FAKE device calls, but libcomedi's REAL comedi_from_phys/comedi_to_phys."""
+
+    def __init__(self):
+        super().__init__()
+        real = load_library()
+        self.comedi_from_phys = real.comedi_from_phys
+        self.comedi_to_phys = real.comedi_to_phys
+
+
+@pytest.mark.skipif(not HAVE_LIBCOMEDI, reason=NO_LIBCOMEDI)
+@settings(max_examples=300, deadline=None)
+@given(volts=st.floats(-10.0, 10.0))
+def test_comedi_write_never_rounds_the_valve_up_with_the_real_conversion(volts):
+    lib = FakeLibcomediRealConversions()
+    backend = ComediBackend(ComediParams(), lib=lib)
+    backend.open()
+    backend.write_valve_voltage(volts)
+    written = backend.dac.volts(lib.ao_writes[-1])
+    assert volts - backend.dac.lsb - 1e-12 <= written <= volts + 1e-12
 
 
 def test_comedi_write_never_rounds_the_valve_up(fake_comedi):

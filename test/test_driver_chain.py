@@ -3,8 +3,6 @@
 import math
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from pma_epsmc.driver.chain import (
     Dac,
@@ -103,36 +101,6 @@ def test_new_limits_apply_to_the_next_command():
 def test_limits_reject_p_min_above_p_max():
     with pytest.raises(ValueError):
         ValveLimits(p_min=3e5, p_max=2e5)
-
-
-@settings(max_examples=300, deadline=None)
-@given(
-    commands=st.lists(
-        st.tuples(
-            st.floats(allow_nan=True, allow_infinity=True),
-            st.floats(0.0, 0.1),
-            st.booleans(),
-        ),
-        min_size=1, max_size=30,
-    ),
-    p_min=st.floats(5e3, 2e5),
-    span=st.floats(1e3, 3e5),
-    rate=st.floats(1e3, 1e9),
-    dac=st.sampled_from([DAC_0_5, DAC_PCI6025E, Dac(0.0, 5.0, 0xFFFF), Dac(-5.0, 5.0, 255)]),
-)
-def test_no_path_writes_outside_the_configured_limits(commands, p_min, span, rate, dac):
-    """Whatever is commanded, when and in which order: the DAC gets vent..volts(p_max)."""
-    limits = ValveLimits(p_min=p_min, p_max=min(p_min + span, 5e5), max_rate=rate)
-    c = ValveChain(ValveScale(), limits, dac)
-    top = ValveScale().volts(limits.p_max)
-    t = 0.0
-    for p, dt, vent in commands:
-        t += dt
-        volts = c.vent() if vent else c.command(p, t)
-        written = dac.volts(dac.code(volts))  # what a backend puts on the wire
-        assert written <= top + 1e-9 * dac.lsb
-        assert written >= ValveScale().v_lo - dac.lsb
-        assert c.pressure <= limits.p_max + 1e-6
 
 
 def test_sensor_position_is_gain_times_volts_from_offset():

@@ -1,17 +1,15 @@
-"""The driver node over real DDS, on the serial path through a real pseudo-terminal.
+"""
+The driver node's lifecycle, watchdog, latches and zero, over real DDS and a real pty.
 
 The emulated firmware runs in its own process (``pma-epsmc emulate``) and records
 what reached the valve; the driver node runs here on its own ROS context and
-domain, next to a probe node that plays the controller.  Every fault must end
-with the valve vented within the stated time, never above ``limits.p_max``,
-and the diagnostics must say what happened.
+domain, next to a probe node that plays the controller (so commands, stamps
+and timing are the test's to choose).  Faults with the real controller, and
+killed or interrupted driver processes: ``test_driver_e2e.py``.
 
-Stated times (docs/serial-protocol.md): sensor fault 1 period; corrupted link
-or late replies ``serial.sample_timeout`` + 1 period; unplugged port (host
-cannot vent) ``serial.firmware_timeout`` + 1 period; commands stop
-``command_timeout`` + 1 period.  This shared VM stalls whole processes for up
-to ~0.2 s now and then (measured even for a SCHED_FIFO sleep loop), so each
-bound is checked with ``STALL`` added.
+Stated time (docs/serial-protocol.md): commands stop, ``command_timeout`` +
+one period.  This shared VM stalls whole processes for up to ~0.2 s now and
+then, so the bound is checked with ``STALL`` added.
 """
 
 import itertools
@@ -30,7 +28,9 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from pma_epsmc.driver.emulator import read_record, spawn, vented_at
+from pma_epsmc.driver.chain import load_zero, save_zero
+from pma_epsmc.driver.emulator import read_record, spawn, vented_at, wait_until
+from pma_epsmc.nodes.common import from_sec
 from pma_epsmc.nodes.driver_node import DriverNode
 
 STALL = 0.3
@@ -41,7 +41,10 @@ BASE = dict(
     backend="serial", autostart=True, command_timeout=0.25,
     **{"serial.sample_timeout": 0.25, "serial.firmware_timeout": 0.5, "limits.p_max": P_MAX},
 )
-_DOMAINS = itertools.count(120 + (os.getpid() % 10) * 10)
+#: ROS domains of this file (45-49 are test_driver_e2e.py's); and a namespace per rig, so
+#: that another run of this suite on the machine (same domains) never crosses this one.
+_DOMAINS = itertools.cycle(range(40, 45))
+_NAMESPACES = (f"/driver_test_{os.getpid()}_{k}" for k in itertools.count())
 
 
 class Rig:
@@ -54,14 +57,16 @@ class Rig:
         values.update(params)
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=next(_DOMAINS))
+        self.ns = next(_NAMESPACES)
         self.driver = DriverNode(
-            context=self.ctx,
+            context=self.ctx, namespace=self.ns,
             parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
         )
-        self.probe = rclpy.create_node("probe", context=self.ctx)
+        self.probe = rclpy.create_node("probe", context=self.ctx, namespace=self.ns)
         self.samples = []
         self.diagnostics = []
         self.command = None
+        self.stamp_age = 0.0
         self.pub = self.probe.create_publisher(FluidPressure, "pressure_command", 10)
         self.estop = self.probe.create_publisher(Bool, "estop", 10)
         self.probe.create_subscription(JointState, "joint_state", self.samples.append, 10)
@@ -78,7 +83,8 @@ class Rig:
     def _send(self):
         if self.command is not None:
             msg = FluidPressure()
-            msg.header.stamp = self.probe.get_clock().now().to_msg()
+            now = self.probe.get_clock().now().nanoseconds * 1e-9
+            msg.header.stamp = from_sec(now - self.stamp_age)
             msg.fluid_pressure = self.command
             self.pub.publish(msg)
 
@@ -93,15 +99,10 @@ class Rig:
 
     def transition(self, transition_id):
         request = ChangeState.Request(transition=Transition(id=transition_id))
-        assert self.call(ChangeState, "/driver/change_state", request).success
+        assert self.call(ChangeState, f"{self.ns}/driver/change_state", request).success
 
     def wait(self, predicate, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            time.sleep(0.01)
-        return False
+        return wait_until(predicate, timeout)
 
     def events(self):
         return read_record(self.record)
@@ -204,16 +205,21 @@ def test_reset_after_estop_drives_again(make_rig):
     rig.estop.publish(Bool(data=True))
     assert rig.wait(lambda: rig.fault_status() is not None)
     t = time.monotonic()
-    assert rig.call(Trigger, "/driver/reset").success
+    assert rig.call(Trigger, f"{rig.ns}/driver/reset").success
     assert rig.wait(lambda: any(e.t > t and e.event == "dac" and e.pressure > 1e5
                                 for e in rig.events()))
 
 
-def test_nan_commands_are_rejected_and_counted(make_rig):
+@pytest.mark.parametrize(
+    "command, age, counter",
+    [(float("nan"), 0.0, "commands_rejected"), (2e5, 1.0, "commands_stale")],
+    ids=["nan", "stale"],
+)
+def test_nan_and_stale_commands_are_dropped_and_counted(make_rig, command, age, counter):
     rig = make_rig()
-    rig.command = float("nan")
-    assert rig.wait(lambda: any(
-        kv.key == "commands_rejected" for s in rig.diagnostics for kv in s.values))
+    rig.stamp_age = age  # 1 s: older than command_timeout by its stamp
+    rig.command = command
+    assert rig.wait(lambda: any(kv.key == counter for s in rig.diagnostics for kv in s.values))
     assert not rig.driven()
 
 
@@ -221,41 +227,39 @@ def test_zero_is_refused_while_the_valve_is_driven(make_rig):
     rig = make_rig()
     rig.command = 2e5
     assert rig.wait(rig.driven)
-    assert not rig.call(Trigger, "/driver/zero").success
+    assert not rig.call(Trigger, f"{rig.ns}/driver/zero").success
 
 
-def test_zero_persists_and_is_reloaded(make_rig, tmp_path):
+def test_zero_sets_x_zero_and_persists_the_offset(make_rig, tmp_path):
     rig = make_rig(zero_samples=50)
     assert rig.wait(lambda: len(rig.samples) > 60)
-    response = rig.call(Trigger, "/driver/zero")
+    response = rig.call(Trigger, f"{rig.ns}/driver/zero")
     assert response.success, response.message
     assert rig.wait(lambda: abs(rig.samples[-1].position[0]) < 1e-4)
     saved = rig.driver.get_parameter("sensor.offset").value
-    assert (tmp_path / "zero.yaml").is_file() and saved != 0.5
+    assert load_zero(tmp_path / "zero.yaml") == saved != 0.5
 
 
-# --- faults -------------------------------------------------------------------------------
+def test_zero_file_is_reloaded_at_configure(make_rig, tmp_path):
+    save_zero(tmp_path / "zero.yaml", 0.55)
+    rig = make_rig()
+    assert rig.wait(lambda: len(rig.samples) > 20)
+    assert rig.driver.get_parameter("sensor.offset").value == 0.55
+    assert rig.samples[-1].position[0] == pytest.approx(0.03 * (0.5 - 0.55), abs=5e-4)
 
 
-@pytest.mark.parametrize(
-    "fault, words, bound",
-    [
-        ("garbage", "corrupted", 0.25 + PERIOD),
-        ("crc", "corrupted", 0.25 + PERIOD),
-        ("late", "no sample", 0.25 + PERIOD),
-        ("rail_lo", "rail", PERIOD),
-        ("rail_hi", "rail", PERIOD),
-        ("unplug", "lost", 0.5 + PERIOD),
-    ],
-)
-def test_fault_vents_in_time_never_above_p_max_and_is_reported(make_rig, fault, words, bound):
-    rig = make_rig(emulate=("--fault", fault, "--fault-at", "0.3", "--fault-duration", "2"))
-    rig.command = 6.0e5
+def test_shutdown_transition_vents(make_rig):
+    rig = make_rig()
+    rig.command = 2e5
+    assert rig.wait(rig.driven)
+    t = time.monotonic()
+    rig.transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    assert rig.wait(lambda: vented_at(rig.events(), t) is not None)
+    assert vented_at(rig.events(), t) - t <= PERIOD + STALL
+
+
+def test_configure_failure_is_reported_and_leaves_it_unconfigured(make_rig):
+    rig = make_rig(**{"serial.port": "/dev/ttyPMA-none"})
     assert rig.wait(lambda: rig.fault_status() is not None)
-    events = rig.events()
-    (t_fault,) = [e.t for e in events if e.event == "fault"]
-    assert rig.wait(lambda: vented_at(rig.events(), t_fault) is not None)
-    events = rig.events()
-    assert vented_at(events, t_fault) - t_fault <= bound + STALL
-    assert max_pressure(events) <= P_MAX
-    assert words in rig.fault_status().message
+    assert "cannot open serial port /dev/ttyPMA-none" in rig.fault_status().message
+    assert rig.driver.state == "unconfigured" and not rig.driven()

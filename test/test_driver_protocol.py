@@ -3,7 +3,7 @@
 import pytest
 
 from pma_epsmc.driver import protocol as P
-from pma_epsmc.driver.emulator import DAC, VENT_CODE, Firmware
+from pma_epsmc.driver.emulator import DAC, VENT_CODE, Event, Firmware, vented_at
 from pma_epsmc.rig import SimRig
 
 
@@ -163,3 +163,10 @@ def test_sensor_volts_follow_the_rig_position():
     s = h.tick()
     volts = s.adc * 5.0 / 0xFFFF
     assert volts == pytest.approx(0.5 + h.fw.rig.x / 0.03, abs=0.01)
+
+
+def test_vented_at_reads_when_the_valve_was_vented_for_good():
+    ev = [Event(0.0, "start", 0, 5e3, ""), Event(1.0, "dac", 800, 1e5, ""),
+          Event(2.0, "dac", 0, 5e3, ""), Event(3.0, "dac", 900, 1.1e5, ""),
+          Event(4.0, "timeout", 0, 5e3, "")]
+    assert (vented_at(ev, 1.5), vented_at(ev, 4.5), vented_at(ev[:4], 1.5)) == (4.0, 4.5, None)

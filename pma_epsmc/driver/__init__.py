@@ -1,4 +1,5 @@
-"""The hardware side of the loop: DAQ backends, the signal chain and the serial rig.
+"""
+The hardware side of the loop: DAQ backends, the signal chain and the serial rig.
 
 Pure Python (no rclpy); the ROS node is :mod:`pma_epsmc.nodes.driver_node`.
 

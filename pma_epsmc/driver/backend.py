@@ -1,4 +1,5 @@
-"""The one small interface every DAQ backend implements.
+"""
+The one small interface every DAQ backend implements.
 
 A backend moves volts, nothing else: it reads the position sensor's voltage
 and writes the valve's command voltage.  SI conversion, limits and checks are
@@ -25,7 +26,8 @@ class BackendUnavailable(BackendError):
 
 
 class Backend(ABC):
-    """Open, read the position voltage, write the valve voltage, vent, close.
+    """
+    Open, read the position voltage, write the valve voltage, vent, close.
 
     ``paced`` is True where :meth:`read_position_voltage` blocks until the
     hardware's next sample (the hardware clock paces the loop); otherwise the
@@ -43,7 +45,7 @@ class Backend(ABC):
 
     @property
     def dac(self) -> Dac:
-        """The valve DAC (raises BackendError before :meth:`open`)."""
+        """Return the valve DAC (raises BackendError before :meth:`open`)."""
         if self._dac is None:
             raise BackendError(f"{self.name}: not open")
         return self._dac
@@ -57,7 +59,7 @@ class Backend(ABC):
 
     @abstractmethod
     def read_position_voltage(self) -> float:
-        """The sensor voltage [V] of one sample."""
+        """Return the sensor voltage [V] of one sample."""
 
     @abstractmethod
     def write_valve_voltage(self, volts: float) -> None:

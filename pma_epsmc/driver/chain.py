@@ -1,4 +1,5 @@
-"""The signal chain between SI quantities and the DAQ's volts, with its safety checks.
+"""
+The signal chain between SI quantities and the DAQ's volts, with its safety checks.
 
 Valve (SMC ITV1030): a gauge pressure command [Pa] is limited to
 ``[p_min, p_max]`` and rate-limited, here, independently of any controller,
@@ -96,7 +97,7 @@ class Dac:
         return (self.v_max - self.v_min) / self.maxcode
 
     def code(self, v: float) -> int:
-        """The highest code whose voltage is not above ``v`` (never rounds up); NaN -> 0."""
+        """Return the highest code whose voltage is not above ``v`` (never up); NaN -> 0."""
         if not v >= self.v_min:  # also NaN
             return 0
         n = math.floor((v - self.v_min) / self.lsb + _CODE_EPS)
@@ -108,17 +109,26 @@ class Dac:
 
 
 class ValveChain:
-    """Pressure command -> valve volts on a DAC code: limit, rate-limit, scale, quantise.
+    """
+    Pressure command -> valve volts on a DAC code: limit, rate-limit, scale, quantise.
 
     Parameters
     ----------
     scale, limits:
         The valve's map and the driver's limits.
     dac:
-        The backend's DAC (resolution and range).
+        The backend's DAC (resolution and range); it must reach the vent
+        voltage ``scale.v_lo`` (ValueError otherwise).
+
     """
 
     def __init__(self, scale: ValveScale, limits: ValveLimits, dac: Dac) -> None:
+        eps = _CODE_EPS * dac.lsb
+        if not dac.v_min - eps <= scale.v_lo <= dac.v_max + eps:
+            raise ValueError(
+                f"the valve's vent voltage {scale.v_lo:g} V is outside the DAC's range "
+                f"[{dac.v_min:g}, {dac.v_max:g}] V: this output cannot vent the valve"
+            )
         self.scale = scale
         self.limits = limits
         self.dac = dac
@@ -129,12 +139,12 @@ class ValveChain:
 
     @property
     def vent_volts(self) -> float:
-        """The voltage that vents the valve, on a DAC code."""
+        """Return the voltage that vents the valve, on a DAC code."""
         return self.dac.volts(self.dac.code(self.scale.v_lo))
 
     @property
     def ceiling_volts(self) -> float:
-        """The highest voltage this chain can produce: that of ``p_max``."""
+        """Return the highest voltage this chain can produce: that of ``p_max``."""
         return self.scale.volts(self.limits.p_max)
 
     def set_limits(self, limits: ValveLimits) -> None:
@@ -218,7 +228,8 @@ class SensorChecks:
 
 
 class SensorChain:
-    """Sensor volts -> checked position [m].
+    """
+    Sensor volts -> checked position [m].
 
     :meth:`check` returns the reason a sample is implausible, or None; the
     stuck-value test remembers the last change of the raw reading and the
@@ -238,7 +249,8 @@ class SensorChain:
         return self.calibration.position(v)
 
     def check(self, t: float, v: float, p_applied: float) -> Optional[str]:
-        """Why the sample ``v`` [V] taken at ``t`` is implausible, or None if it is fine.
+        """
+        Why the sample ``v`` [V] taken at ``t`` is implausible, or None if it is fine.
 
         ``p_applied`` is the pressure [Pa] on the valve while it was taken.
         """
@@ -285,7 +297,8 @@ def save_zero(path: Union[str, Path], offset: float, note: str = "") -> None:
 
 
 def load_zero(path: Union[str, Path]) -> Optional[float]:
-    """The zero offset [V] stored in ``path``, or None if there is no such file.
+    """
+    Return the zero offset [V] stored in ``path``, or None if there is no such file.
 
     A file that exists but does not hold a finite offset raises ValueError:
     a corrupt calibration must not silently become zero.

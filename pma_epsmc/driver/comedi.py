@@ -1,4 +1,5 @@
-"""The paper's rig: an NI PCI-6025E on Linux through libcomedi, by a thin ctypes binding.
+"""
+The paper's rig: an NI PCI-6025E on Linux through libcomedi, by a thin ctypes binding.
 
 The ``ni_pcimio`` kernel driver of comedi supports the board (current NI-DAQmx
 for Linux does not); userspace needs only ``libcomedi.so.0`` (Debian/Ubuntu
@@ -77,7 +78,8 @@ def load_library(name: str = LIBRARY) -> Any:
 
 
 class Comedi:
-    """One open comedi device.
+    """
+    One open comedi device.
 
     Parameters
     ----------
@@ -86,6 +88,7 @@ class Comedi:
     lib:
         The loaded library (:func:`load_library`), or anything with the
         same functions (the tests' fake at the library boundary).
+
     """
 
     def __init__(self, device: str, lib: Any) -> None:
@@ -121,7 +124,7 @@ class Comedi:
         return int(value)
 
     def range(self, subdevice: int, channel: int, rng: int) -> Any:
-        """The ``comedi_range`` (a pointer to it) of range index ``rng``."""
+        """Return the ``comedi_range`` (a pointer to it) of range index ``rng``."""
         ptr = self._lib.comedi_get_range(self._handle, subdevice, channel, rng)
         if not ptr:
             raise BackendError(
@@ -182,7 +185,8 @@ class ComediParams:
 
 
 class ComediBackend(Backend):
-    """Sensor on an AI channel, valve on an AO channel of a comedi board.
+    """
+    Sensor on an AI channel, valve on an AO channel of a comedi board.
 
     ``vent_volts`` is the valve's vent voltage; ``lib`` defaults to the real
     libcomedi, loaded at :meth:`open`.

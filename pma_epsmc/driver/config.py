@@ -1,4 +1,5 @@
-"""Everything the driver node is configured with, declared once, and the backend factory.
+"""
+Everything the driver node is configured with, declared once, and the backend factory.
 
 :class:`DriverParams` is the node's parameter tree (``config/driver.yaml``
 documents its defaults): the node-level fields, then one nested group per
@@ -86,7 +87,7 @@ class DriverParams:
 
 
 def make_backend(params: DriverParams) -> Backend:
-    """The backend ``params.backend``, not yet open."""
+    """Build the backend ``params.backend``, not yet open."""
     vent = params.valve.v_lo
     if params.backend == "serial":
         return SerialBackend(params.serial)

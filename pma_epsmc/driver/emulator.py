@@ -1,4 +1,5 @@
-"""A device emulator: the serial rig's firmware on a pseudo-terminal, driving the simulated rig.
+"""
+A device emulator: the serial rig's firmware on a pseudo-terminal, driving the simulated rig.
 
 ``pma-epsmc emulate`` opens a pseudo-terminal, prints the path of its slave
 side (give it to the driver as ``serial.port``) and runs, in real time, what
@@ -29,7 +30,7 @@ import sys
 import time
 import tty
 from pathlib import Path
-from typing import Callable, NamedTuple, Optional, TextIO, Union
+from typing import Any, Callable, NamedTuple, Optional, TextIO, Union
 
 from ..rig import RigParams, SimRig
 from . import protocol as P
@@ -56,7 +57,8 @@ Log = Callable[[float, str, str], None]
 
 
 class Firmware:
-    """The board's protocol and safety logic around a :class:`~pma_epsmc.rig.SimRig`.
+    """
+    The board's protocol and safety logic around a :class:`~pma_epsmc.rig.SimRig`.
 
     Parameters
     ----------
@@ -66,6 +68,7 @@ class Firmware:
         Command timeout used when ARM asks for 0 (and the most it grants).
     log:
         ``log(now, event, detail)`` for every state change and DAC change.
+
     """
 
     def __init__(self, rig: SimRig, timeout_ms: int = 100, log: Optional[Log] = None) -> None:
@@ -152,7 +155,7 @@ class Firmware:
         return self._send(P.Type.SAMPLE, P.pack(sample))
 
     def power_off(self, now: float) -> None:
-        """The board loses power: the valve gets no voltage, i.e. it vents."""
+        """Cut the board's power: the valve gets no voltage, i.e. it vents."""
         self._set_vented(now, "stop", disarm=True)
 
     def _set_code(self, code: int, now: float) -> None:
@@ -178,7 +181,8 @@ class Firmware:
 
 
 class Emulator:
-    """:class:`Firmware` on a pseudo-terminal in real time, with faults and a record.
+    """
+    :class:`Firmware` on a pseudo-terminal in real time, with faults and a record.
 
     Parameters
     ----------
@@ -190,8 +194,9 @@ class Emulator:
         Open text file for the CSV record, or None.
     fault, fault_at, fault_duration:
         Fault to inject (one of :data:`FAULTS`), when (seconds after the
-        first ARM) and for how long (``late``, ``garbage``, ``crc``; the
-        others last).
+        first ARM, or at :meth:`trigger_fault`, whichever comes first) and
+        for how long (``late``, ``garbage``, ``crc``; the others last).
+
     """
 
     def __init__(
@@ -216,6 +221,7 @@ class Emulator:
         self.fault_at = fault_at
         self.fault_duration = fault_duration
         self._fault_t: Optional[float] = None
+        self._fault_now = False
         self._armed_since: Optional[float] = None
         self._held = b""
         self._rng = random.Random(seed)
@@ -234,6 +240,10 @@ class Emulator:
     def stop(self) -> None:
         """Make :meth:`run` return after the current period."""
         self._stop = True
+
+    def trigger_fault(self) -> None:
+        """Start the configured fault in the next period (``pma-epsmc emulate``: SIGUSR1)."""
+        self._fault_now = True
 
     def run(self, duration: float = math.inf, parent: Optional[int] = None) -> None:
         """Run in real time for ``duration`` seconds, until :meth:`stop` or ``parent`` exits."""
@@ -265,11 +275,10 @@ class Emulator:
         if self.fault is None:
             return False
         if self._fault_t is None:
-            if self._armed_since is None:
-                if not self.firmware.armed:
-                    return False
+            if self._armed_since is None and self.firmware.armed:
                 self._armed_since = now
-            if now - self._armed_since < self.fault_at:
+            due = self._armed_since is not None and now - self._armed_since >= self.fault_at
+            if not (due or self._fault_now):
                 return False
             self._fault_t = now
             self._log(now, "fault", self.fault)
@@ -334,7 +343,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--link", type=Path, help="also make this symlink to the port")
     parser.add_argument("--fault", choices=FAULTS, help="fault to inject (tests, benchmarks)")
     parser.add_argument(
-        "--fault-at", type=float, default=1.0, help="seconds after the first ARM (default 1)"
+        "--fault-at", type=float, default=1.0,
+        help="seconds after the first ARM (default 1; inf: only on SIGUSR1)",
     )
     parser.add_argument(
         "--fault-duration", type=float, default=math.inf, help="how long it lasts [s]"
@@ -346,7 +356,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Start the emulator, print the port path, run until SIGINT/SIGTERM or ``--duration``."""
+    """
+    Start the emulator, print the port path, run until SIGINT/SIGTERM or ``--duration``.
+
+    SIGUSR1 starts the ``--fault`` at once (tests start it when the loop runs).
+    """
     params = RigParams.load(args.rig) if args.rig else RigParams()
     rig = SimRig(params)
     if args.seed is not None:
@@ -355,6 +369,7 @@ def run(args: argparse.Namespace) -> int:
     emu = Emulator(rig, args.timeout_ms, record, args.fault, args.fault_at, args.fault_duration)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: emu.stop())
+    signal.signal(signal.SIGUSR1, lambda *_: emu.trigger_fault())
     if args.link:
         args.link.unlink(missing_ok=True)
         args.link.symlink_to(emu.port)
@@ -369,18 +384,44 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def spawn(*options: str) -> tuple[subprocess.Popen, str]:
-    """Start ``pma-epsmc emulate OPTIONS`` in a new process; return it and its port.
+def cli_process(
+    *args: str, env: Optional[dict[str, str]] = None, **popen: Any
+) -> subprocess.Popen:
+    """
+    Start ``pma-epsmc ARGS`` in a new process (``env`` over this one's environment).
 
     The child finds this checkout of the package whether or not it is installed.
     """
     root = str(Path(__file__).resolve().parents[2])
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pma_epsmc.cli", "emulate", *options],
-        stdout=subprocess.PIPE, text=True, env=env,
-    )
+    child = dict(os.environ, **(env or {}))
+    child["PYTHONPATH"] = os.pathsep.join(filter(None, [root, child.get("PYTHONPATH")]))
+    return subprocess.Popen([sys.executable, "-m", "pma_epsmc.cli", *args], env=child, **popen)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, poll: float = 0.01) -> bool:
+    """Poll ``predicate`` until it holds (True) or ``timeout`` [s] has passed (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return bool(predicate())
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 5.0) -> None:
+    """Terminate ``proc`` if it runs; kill it if it has not gone within ``timeout`` [s]."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def spawn(*options: str) -> tuple[subprocess.Popen, str]:
+    """Start ``pma-epsmc emulate OPTIONS`` in a new process; return it and its port."""
+    proc = cli_process("emulate", *options, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     port = proc.stdout.readline().strip()
     if not port:
@@ -390,7 +431,8 @@ def spawn(*options: str) -> tuple[subprocess.Popen, str]:
 
 
 class EmulatedBackend(SerialBackend):
-    """The serial backend on an emulator it starts itself (``backend: emulated``).
+    """
+    The serial backend on an emulator it starts itself (``backend: emulated``).
 
     The emulator runs in its own process, exactly as ``pma-epsmc emulate``
     would, so killing the driver still leaves the emulated firmware to vent.
@@ -429,12 +471,7 @@ class EmulatedBackend(SerialBackend):
 
     def _stop_emulator(self) -> None:
         if self._proc is not None:
-            self._proc.terminate()
-            try:
-                self._proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
+            stop_process(self._proc)
             self._proc = None
 
 
@@ -449,7 +486,7 @@ class Event(NamedTuple):
 
 
 def read_record(path: Union[str, Path]) -> list[Event]:
-    """The events of an emulator record (``--record``), in order."""
+    """Return the events of an emulator record (``--record``), in order."""
     events = []
     for line in Path(path).read_text(encoding="utf-8").splitlines():
         t, event, code, pressure, detail = line.split(",", 4)
@@ -458,13 +495,15 @@ def read_record(path: Union[str, Path]) -> list[Event]:
 
 
 def vented_at(events: list[Event], after: float) -> Optional[float]:
-    """When the valve was first vented at or after ``after`` (and stayed so), or None."""
+    """
+    When the valve was vented for good, at or after ``after``; None if it is driven.
+
+    ``after`` itself if the valve was already vented then and stayed so.
+    """
     since: Optional[float] = None
     for e in events:
-        if e.t < after:
-            continue
         if e.event in VENTING_EVENTS or e.code == VENT_CODE:
             since = e.t if since is None else since
-        else:
+        elif e.event == "dac":
             since = None
-    return since
+    return None if since is None else max(since, after)

@@ -1,4 +1,5 @@
-"""Current NI boards through NI's ``nidaqmx`` package (the optional ``nidaqmx`` extra).
+"""
+Current NI boards through NI's ``nidaqmx`` package (the optional ``nidaqmx`` extra).
 
 Two tasks: one analog input channel for the sensor, one analog output channel
 for the valve, each a single on-demand sample per call.  With ``hw_timed``
@@ -47,7 +48,8 @@ class NidaqmxParams:
 
 
 class NidaqmxBackend(Backend):
-    """Sensor and valve through NI-DAQmx.
+    """
+    Sensor and valve through NI-DAQmx.
 
     Parameters
     ----------
@@ -60,6 +62,7 @@ class NidaqmxBackend(Backend):
     module:
         The ``nidaqmx`` package, imported at :meth:`open` unless given (the
         tests give a fake at the API boundary).
+
     """
 
     name = "nidaqmx"

@@ -1,4 +1,5 @@
-"""The binary protocol between the host and the serial rig's microcontroller.
+"""
+The binary protocol between the host and the serial rig's microcontroller.
 
 The specification, with the timing guarantees, is ``docs/serial-protocol.md``;
 this module is its reference implementation, shared by the host backend
@@ -19,7 +20,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
-from typing import NamedTuple, Type, TypeVar, Union
+from typing import NamedTuple, TypeVar, Union
 
 SYNC = b"\xa5\x5a"
 VERSION = 1
@@ -90,7 +91,7 @@ class Frame:
 
 
 def encode(ftype: int, seq: int, payload: bytes = b"") -> bytes:
-    """The bytes of one frame."""
+    """Return the bytes of one frame."""
     if len(payload) > MAX_PAYLOAD:
         raise ValueError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     body = _HEADER.pack(int(ftype), seq & 0xFFFF, len(payload)) + payload
@@ -98,7 +99,8 @@ def encode(ftype: int, seq: int, payload: bytes = b"") -> bytes:
 
 
 class Decoder:
-    """Byte stream -> frames, resynchronising on the sync word after any damage.
+    """
+    Byte stream -> frames, resynchronising on the sync word after any damage.
 
     Counters (cumulative): ``garbage`` bytes skipped outside frames,
     ``bad_frames`` (CRC mismatch or impossible length) and ``resyncs`` (times
@@ -192,7 +194,8 @@ class Nak(NamedTuple):
 
 Message = Union[Info, Sample, Ack, Nak]
 
-_STRUCTS: dict[type, struct.Struct] = {
+#: Payload layout of each device message (struct format, little-endian).
+STRUCTS: dict[type, struct.Struct] = {
     Info: struct.Struct("<BBBiiiiIH"),
     Sample: struct.Struct("<IHHBHB"),
     Ack: struct.Struct("<BH"),
@@ -205,12 +208,12 @@ M = TypeVar("M", Info, Sample, Ack, Nak)
 
 def pack(message: Message) -> bytes:
     """Payload bytes of an INFO, SAMPLE, ACK or NAK message."""
-    return _STRUCTS[type(message)].pack(*message)
+    return STRUCTS[type(message)].pack(*message)
 
 
-def unpack(cls: Type[M], payload: bytes) -> M:
+def unpack(cls: type[M], payload: bytes) -> M:
     """Parse the payload of message type ``cls``; raises ValueError on a wrong length."""
-    return cls(*_unpack(_STRUCTS[cls], payload, cls.__name__))
+    return cls(*_unpack(STRUCTS[cls], payload, cls.__name__))
 
 
 def pack_u16(value: int) -> bytes:

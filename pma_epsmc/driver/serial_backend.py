@@ -1,4 +1,5 @@
-"""The serial rig: a microcontroller board (ADC for the sensor, DAC for the valve) over USB.
+"""
+The serial rig: a microcontroller board (ADC for the sensor, DAC for the valve) over USB.
 
 Speaks :mod:`.protocol` (``docs/serial-protocol.md``) through pyserial.  The
 board streams one sample per period on its own clock, so reads are paced by
@@ -24,6 +25,8 @@ from .chain import Dac
 
 #: Window over which link errors are counted against ``max_link_errors`` [s].
 ERROR_WINDOW = 1.0
+#: While disarmed, a HEARTBEAT goes out after this fraction of the firmware timeout in silence.
+HEARTBEAT_FRACTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -159,7 +162,8 @@ class SerialBackend(Backend):
                     "(late or lost replies)"
                 )
         self.counts["samples"] += 1
-        if self._arm_seq is None and self._clock() - self._last_tx > self.params.firmware_timeout / 4:
+        quiet = self._clock() - self._last_tx
+        if self._arm_seq is None and quiet > self.params.firmware_timeout * HEARTBEAT_FRACTION:
             self._send(P.Type.HEARTBEAT)
         assert self._adc is not None
         return self._adc.volts(latest.adc)

@@ -1,4 +1,5 @@
-"""The ``driver`` node: real (or emulated) hardware on the same topics as the sim.
+"""
+The ``driver`` node: real (or emulated) hardware on the same topics as the sim.
 
 A lifecycle node (``rclpy.lifecycle``): *configure* opens the DAQ backend and
 starts sampling (valve vented), *activate* enables the valve, *deactivate*,
@@ -11,6 +12,8 @@ by a steady-clock loop): sensor volts -> checked position, published on
 ``pressure_command`` (gauge Pa) is written to the valve as it arrives, through
 the driver's own limits and rate limit; each sample re-writes the current
 command, so the rate limiter and the watchdog act even without new commands.
+Commands that are not finite, or older than ``command_timeout`` by their
+stamp, are dropped (counted on the diagnostics) and so do not feed the watchdog.
 
 The valve is vented, and the reason reported on ``/diagnostics``, when the
 node is not active, when no fresh command came for ``command_timeout``, on a
@@ -175,12 +178,13 @@ class DriverNode(LifecycleNode):
     # --- backend ------------------------------------------------------------------------
 
     def _open(self) -> None:
-        cfg = self.cfg
-        offset = load_zero(cfg.zero_file) if cfg.zero_file else None
+        zero_file = self.cfg.zero_file
+        offset = load_zero(zero_file) if zero_file else None
         if offset is not None:
             self.set_parameters([Parameter("sensor.offset", value=offset)])
             self._take_params()
-            self.get_logger().info(f"sensor zero {offset:.5f} V from {cfg.zero_file}")
+            self.get_logger().info(f"sensor zero {offset:.5f} V from {zero_file}")
+        cfg = self.cfg
         backend = make_backend(cfg)
         backend.open()
         with self._lock:
@@ -224,7 +228,8 @@ class DriverNode(LifecycleNode):
                 self._backend_error(exc)
 
     def _disarm(self) -> None:
-        """Vent and disable the valve output (lock held); a failure to vent is reported only.
+        """
+        Vent and disable the valve output (lock held); a failure to vent is reported only.
 
         Tried even on a failed backend: a link that stopped delivering samples
         may still carry the VENT.
@@ -259,7 +264,7 @@ class DriverNode(LifecycleNode):
     # --- sampling -----------------------------------------------------------------------
 
     def _loop(self) -> None:
-        """Sampling thread: read, check, publish, drive the valve; until stopped or failed."""
+        """Run the sampling thread: read, check, publish, drive; until stopped or failed."""
         backend = self._backend
         assert backend is not None
         next_t = self._now()
@@ -355,12 +360,26 @@ class DriverNode(LifecycleNode):
     # --- inputs -------------------------------------------------------------------------
 
     def _on_command(self, msg: FluidPressure) -> None:
+        """
+        Write a fresh, finite pressure command at once (through the limits).
+
+        Its age is the driver's clock minus its stamp (the controller stamps
+        each command with the sample it answers, so this is the loop's round
+        trip); one older than ``command_timeout`` is stale and dropped, as a
+        NaN or infinite one is.  A zero stamp (``ros2 topic pub``) has no age.
+        """
         now = self._now()
         p = msg.fluid_pressure
         if not math.isfinite(p):
             self.counts["commands_rejected"] += 1
             return
-        self.latency.add(self.get_clock().now().nanoseconds * 1e-9 - to_sec(msg.header.stamp))
+        stamp = to_sec(msg.header.stamp)
+        if stamp > 0.0:
+            age = self.get_clock().now().nanoseconds * 1e-9 - stamp
+            self.latency.add(age)
+            if age > self.cfg.command_timeout:
+                self.counts["commands_stale"] += 1
+                return
         with self._lock:
             self.counts["commands"] += 1
             lim = self.cfg.limits
@@ -401,7 +420,7 @@ class DriverNode(LifecycleNode):
         return response
 
     def _on_zero(self, request: Trigger.Request, response: Trigger.Response):
-        """x = 0 at the mean of the last samples, taken with the valve vented; persist it."""
+        """Set x = 0 at the mean of the last samples, taken with the valve vented; persist it."""
         with self._lock:
             vented = self.vent_reason(self._now()) != "" and self._valve is not None
             readings = list(self._readings)
@@ -486,7 +505,8 @@ def _jitter(intervals: Window, period: float, q: float) -> float:
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:
-    """Console script ``driver`` (``ros2 run pma_epsmc driver``).
+    """
+    Console script ``driver`` (``ros2 run pma_epsmc driver``).
 
     Spins a SingleThreadedExecutor: the EventsExecutor of the Jazzy wheels
     busy-waits and does not return on shutdown, so SIGTERM would never reach
