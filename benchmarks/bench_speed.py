@@ -20,7 +20,7 @@ import sys
 import time
 
 from pma_epsmc.config import load_gains, load_model
-from pma_epsmc.controllers import REGISTRY, LoopConfig, make
+from pma_epsmc.controllers import LoopConfig, make, REGISTRY
 from pma_epsmc.experiments import PAPER_REFERENCE, track
 from pma_epsmc.rig import RigParams, SimRig
 

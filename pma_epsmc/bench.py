@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from pathlib import Path
 import sys
 import time
-from pathlib import Path
 from typing import Any, Optional
 
 from .closedloop import Trace
@@ -255,11 +255,11 @@ def run(args: argparse.Namespace) -> int:
     if "epsmc" in names:
         results["variants"] = bench.variants()
     t_runs = time.perf_counter() - t0
-    results["setup"] = dict(
-        rig=rig.name, seed=rig.seed, duration_s=bench.duration, dt_s=rig.dt,
-        steady_window_start_s=bench.t_steady, runs=len(bench.traces),
-        simulation_wall_s=round(t_runs, 3),
-    )
+    results["setup"] = {
+        "rig": rig.name, "seed": rig.seed, "duration_s": bench.duration, "dt_s": rig.dt,
+        "steady_window_start_s": bench.t_steady, "runs": len(bench.traces),
+        "simulation_wall_s": round(t_runs, 3),
+    }
     print(format_report(results, names))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2), encoding="utf-8")

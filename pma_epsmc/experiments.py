@@ -12,8 +12,8 @@ from typing import Optional
 
 import numpy as np
 
-from .closedloop import Event, Trace, run
-from .controllers import REGISTRY, LoopConfig, make
+from .closedloop import Event, run, Trace
+from .controllers import LoopConfig, make, REGISTRY
 from .metrics import chattering_index, max_error, mean_abs_error
 from .model import PmaModel
 from .reference import Reference, Sinusoid
@@ -94,14 +94,14 @@ def tracking_metrics(trace: Trace, t_steady: float) -> dict[str, float]:
     if steady.t.size < 2:
         raise ValueError("run too short for its steady window")
     finite = bool(np.all(np.isfinite(trace.x)))
-    return dict(
-        max_error_m=max_error(steady.xd, steady.x) if finite else float("inf"),
-        mean_abs_error_m=mean_abs_error(steady.xd, steady.x) if finite else float("inf"),
-        chattering_index=chattering_index(steady.u, trace.dt),
-        max_error_whole_m=max_error(trace.xd, trace.x) if finite else float("inf"),
-        mean_abs_error_whole_m=mean_abs_error(trace.xd, trace.x) if finite else float("inf"),
-        saturated_fraction=float(np.mean(steady.u != steady.u_unsat)),
-    )
+    return {
+        "max_error_m": max_error(steady.xd, steady.x) if finite else float("inf"),
+        "mean_abs_error_m": mean_abs_error(steady.xd, steady.x) if finite else float("inf"),
+        "chattering_index": chattering_index(steady.u, trace.dt),
+        "max_error_whole_m": max_error(trace.xd, trace.x) if finite else float("inf"),
+        "mean_abs_error_whole_m": mean_abs_error(trace.xd, trace.x) if finite else float("inf"),
+        "saturated_fraction": float(np.mean(steady.u != steady.u_unsat)),
+    }
 
 
 def recovery_metrics(trace: Trace, recovery: Recovery) -> dict[str, float]:
@@ -115,11 +115,11 @@ def recovery_metrics(trace: Trace, recovery: Recovery) -> dict[str, float]:
     e0 = after.xd[0] - after.x[0]
     side = 1.0 if e0 >= 0.0 else -1.0
     overshoot = max(0.0, float(np.max(side * (after.x - after.xd))))
-    return dict(
-        overshoot_m=overshoot,
-        peak_speed_m_s=float(np.max(np.abs(after.v))),
-        error_at_release_m=float(abs(e0)),
-    )
+    return {
+        "overshoot_m": overshoot,
+        "peak_speed_m_s": float(np.max(np.abs(after.v))),
+        "error_at_release_m": float(abs(e0)),
+    }
 
 
 def steady_start(reference: Reference = PAPER_REFERENCE) -> float:

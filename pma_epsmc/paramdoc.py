@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
-import sys
 from dataclasses import dataclass
+import importlib
 from pathlib import Path
+import sys
 from typing import Any, Iterator, Optional, Sequence
 
 from .config import GAINS_FILE, MODEL_FILE, RIG_FILE
-from .spec import ParamSpec, markdown_rows
+from .spec import markdown_rows, ParamSpec
 
 #: The generated file, relative to the checkout.
 DOC_FILE = "docs/parameters.md"
@@ -67,7 +67,7 @@ def lookup(key: str) -> Any:
 
 def sections() -> list[Section]:
     """Every node and tool with its parameter groups, in the order of the docs."""
-    from .controllers import REGISTRY, LoopConfig
+    from .controllers import LoopConfig, REGISTRY
     from .experiments import Push, Recovery
     from .identify import Excitation, FitOptions
     from .model import PmaModel

@@ -7,8 +7,8 @@ files through these functions, so a file means the same thing everywhere.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+import sys
 from typing import Any, Mapping, Optional, Union
 
 import yaml

@@ -23,8 +23,8 @@ a stop is hit, so any step length is accurate and stable.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np

@@ -7,8 +7,8 @@ the reference node exposes exactly these, with these ranges.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import NamedTuple, Protocol, Sequence
 
 from .spec import param

@@ -17,15 +17,15 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import math
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
 import numpy as np
 
 from .paramfile import any_node_parameters, write_param_file
-from .plant import P_VALID, Plant, PlantParams, equilibrium
+from .plant import equilibrium, P_VALID, Plant, PlantParams
 from .spec import from_mapping, param, to_mapping, validate
 
 #: Name of the default rig.

@@ -10,8 +10,8 @@ descriptors in the nodes, and generates the parameter tables of the docs.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Iterable, Iterator, Mapping, Optional, Sequence, Type, TypeVar
 
 T = TypeVar("T")
@@ -77,14 +77,14 @@ def param(
 ) -> Any:
     """Declare a dataclass field as a parameter with its range and description."""
     meta = {
-        _KEY: dict(
-            lo=lo,
-            hi=hi,
-            description=description,
-            unit=unit,
-            choices=tuple(choices) if choices is not None else None,
-            read_only=read_only,
-        )
+        _KEY: {
+            "lo": lo,
+            "hi": hi,
+            "description": description,
+            "unit": unit,
+            "choices": tuple(choices) if choices is not None else None,
+            "read_only": read_only,
+        }
     }
     return dataclasses.field(default=default, metadata=meta)
 

@@ -23,24 +23,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from dataclasses import dataclass
 import math
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
 import numpy as np
 
 from .config import GAINS_FILE, load_gains, load_model, save_gains
 from .controllers import REGISTRY
-from .experiments import (
-    Push,
-    Recovery,
-    recovery_metrics,
-    steady_start,
-    track,
-    tracking_metrics,
-)
+from .experiments import Push, Recovery, recovery_metrics, steady_start, track, tracking_metrics
 from .model import PmaModel
 from .rig import RigParams
 from .spec import param, validate

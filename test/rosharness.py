@@ -18,8 +18,8 @@ import threading
 import time
 from typing import Any, Callable, Optional
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -69,10 +69,10 @@ class Graph:
     def start(self, cls: type, namespace: str = "", args: Optional[list[str]] = None,
               **params: Any) -> Any:
         """Create node ``cls`` with parameter overrides ``params`` and spin it in a thread."""
-        kwargs: dict[str, Any] = dict(
-            context=self.ctx,
-            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
-        )
+        kwargs: dict[str, Any] = {
+            "context": self.ctx,
+            "parameter_overrides": [Parameter(k, value=v) for k, v in params.items()],
+        }
         if namespace:
             kwargs["namespace"] = namespace
         if args is not None:

@@ -16,10 +16,8 @@ import random
 import numpy as np
 import pytest
 
-from pma_epsmc.controllers import (
-    REGISTRY, LoopConfig, PidGains, PsmcGains, SmcGains, make,
-)
-from pma_epsmc.controllers.fuzzy import RULES, infer
+from pma_epsmc.controllers import LoopConfig, make, PidGains, PsmcGains, REGISTRY, SmcGains
+from pma_epsmc.controllers.fuzzy import infer, RULES
 from pma_epsmc.model import PmaModel
 from pma_epsmc.reference import RefSample, Sinusoid, Step
 from pma_epsmc.spec import specs

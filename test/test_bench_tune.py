@@ -14,7 +14,7 @@ from pma_epsmc.controllers import REGISTRY
 from pma_epsmc.experiments import Recovery, recovery_metrics, track
 from pma_epsmc.rig import RigParams
 from pma_epsmc.spec import specs
-from pma_epsmc.tune import SEARCH, TuneSettings, cost, nelder_mead_bounded
+from pma_epsmc.tune import cost, nelder_mead_bounded, SEARCH, TuneSettings
 
 
 def test_shipped_gains_cover_every_law():
@@ -60,16 +60,16 @@ def test_optimiser_stays_inside_bounds():
 
 def test_cost_penalises_only_overshoot_beyond_limit():
     settings = TuneSettings()
-    track_m = dict(mean_abs_error_m=1e-4, max_error_m=2e-4, chattering_index=1.0)
-    below = cost(track_m, dict(overshoot_m=0.5 * settings.overshoot_limit), settings)
-    above = cost(track_m, dict(overshoot_m=settings.overshoot_limit + 1e-3), settings)
+    track_m = {"mean_abs_error_m": 1e-4, "max_error_m": 2e-4, "chattering_index": 1.0}
+    below = cost(track_m, {"overshoot_m": 0.5 * settings.overshoot_limit}, settings)
+    above = cost(track_m, {"overshoot_m": settings.overshoot_limit + 1e-3}, settings)
     assert below == pytest.approx(1e-4 + settings.w_max * 2e-4)
     assert above == pytest.approx(below + settings.w_overshoot * 1e-3)
 
 
 def test_cost_of_a_diverged_run_is_large_and_finite():
-    bad = dict(mean_abs_error_m=math.inf, max_error_m=math.inf, chattering_index=1.0)
-    assert cost(bad, dict(overshoot_m=0.0), TuneSettings()) == 1.0
+    bad = {"mean_abs_error_m": math.inf, "max_error_m": math.inf, "chattering_index": 1.0}
+    assert cost(bad, {"overshoot_m": 0.0}, TuneSettings()) == 1.0
 
 
 def test_recovery_metrics_measure_overshoot_past_reference():

@@ -1,14 +1,14 @@
 """Closed-loop runs on a stand-in rig, the trace's window, and the recovery experiment."""
 
-import math
 from dataclasses import dataclass
+import math
 from types import SimpleNamespace
 from typing import Optional
 
 import numpy as np
 import pytest
 
-from pma_epsmc.closedloop import Trace, run
+from pma_epsmc.closedloop import run, Trace
 from pma_epsmc.controllers import Controller, LoopConfig
 from pma_epsmc.experiments import Recovery, recovery_metrics
 from pma_epsmc.reference import Ramp, RefSample, Sinusoid

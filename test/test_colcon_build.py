@@ -7,10 +7,10 @@ checks what ``ros2 run`` relies on and starts and stops every executable
 """
 
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 

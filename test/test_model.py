@@ -11,10 +11,10 @@ from pma_epsmc.spec import specs, to_mapping
 IDENTIFIED = Path(__file__).resolve().parents[1] / "config" / "model_identified.yaml"
 
 #: Every coefficient distinct and non-zero so a swapped term shows.
-COEFFS = dict(
-    M=2.0, K0=1.0e4, K1=-0.02, F0=300.0, F1=3.0e-3,
-    B0i=1.5e3, B1i=-1.0e-3, B0d=2.5e3, B1d=-2.0e-3, g=9.8,
-)
+COEFFS = {
+    "M": 2.0, "K0": 1.0e4, "K1": -0.02, "F0": 300.0, "F1": 3.0e-3,
+    "B0i": 1.5e3, "B1i": -1.0e-3, "B0d": 2.5e3, "B1d": -2.0e-3, "g": 9.8,
+}
 MODEL = PmaModel(**COEFFS)
 
 

@@ -13,5 +13,5 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_pep257(monkeypatch: pytest.MonkeyPatch) -> None:
     """Check the package with ament_pep257 and its default (ament) convention."""
     monkeypatch.chdir(ROOT)  # the template's paths are relative to the package root
-    rc = main(argv=['.', 'test'])
-    assert rc == 0, 'Found code style errors / warnings'
+    rc = main(argv=[".", "test"])
+    assert rc == 0, "Found code style errors / warnings"

@@ -147,7 +147,7 @@ def test_multisine_is_sum_of_sines(t):
 
 
 @pytest.mark.parametrize(
-    "lengths", [dict(frequencies=(0.1,)), dict(phases=(0.0, 1.0))], ids=["freq", "phase"]
+    "lengths", [{"frequencies": (0.1,)}, {"phases": (0.0, 1.0)}], ids=["freq", "phase"]
 )
 def test_multisine_length_mismatch_rejected(lengths):
     with pytest.raises(ValueError, match="same length"):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from pma_epsmc.plant import PlantParams, equilibrium, force, stiffness
+from pma_epsmc.plant import equilibrium, force, PlantParams, stiffness
 from pma_epsmc.rig import RigParams, Sensor, SensorParams, SimRig, Valve, ValveParams
 from pma_epsmc.spec import specs
 

@@ -6,8 +6,18 @@ import pytest
 
 from pma_epsmc.reference import RefSample
 from pma_epsmc.safety import (
-    DISABLED, ESTOP, RUNNING, TIMEOUT, WAITING, RateLimiter, SafetyConfig, Supervisor,
-    check_reference, check_sample, check_stamp, soft_limit,
+    check_reference,
+    check_sample,
+    check_stamp,
+    DISABLED,
+    ESTOP,
+    RateLimiter,
+    RUNNING,
+    SafetyConfig,
+    soft_limit,
+    Supervisor,
+    TIMEOUT,
+    WAITING,
 )
 
 CFG = SafetyConfig()

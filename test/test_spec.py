@@ -1,12 +1,18 @@
 """Declared parameters: validation messages, coercion, mappings and the docs table."""
 
-import math
 from dataclasses import dataclass
+import math
 
 import pytest
 
 from pma_epsmc.spec import (
-    from_mapping, markdown_rows, markdown_table, param, specs, to_mapping, validate,
+    from_mapping,
+    markdown_rows,
+    markdown_table,
+    param,
+    specs,
+    to_mapping,
+    validate,
 )
 
 
@@ -141,9 +147,9 @@ def test_from_mapping_empty_returns_base():
 
 
 def test_to_mapping_has_declared_fields_only():
-    assert to_mapping(Example(gain=2.5)) == dict(
-        gain=2.5, count=3, enabled=True, mode="fast", label="x"
-    )
+    assert to_mapping(Example(gain=2.5)) == {
+        "gain": 2.5, "count": 3, "enabled": True, "mode": "fast", "label": "x"
+    }
 
 
 def test_to_mapping_round_trips_through_from_mapping():

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
 
 from pma_epsmc.controllers import Epsmc, EpsmcGains, LoopConfig
 from pma_epsmc.model import PmaModel

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Optional
 
-from ..model import PmaModel
 from .base import ANTI_WINDUP, Controller, LoopConfig
 from .epsmc import Epsmc, EpsmcGains
 from .fuzzy import Fuzzy, FuzzyGains
 from .pid import Pid, PidGains
 from .psmc import Psmc, PsmcGains
 from .smc import Smc, SmcGains
+from ..model import PmaModel
 
 #: Every law by the name used in parameters, configs and the benchmark.
 REGISTRY: dict[str, type[Controller]] = {

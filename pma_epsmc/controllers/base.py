@@ -9,9 +9,9 @@ bumpless start from the measured state and the command currently applied.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+import math
 from typing import Any, ClassVar, Generic, Optional, TypeVar
 
 from ..estimators import VelocityEstimator
@@ -180,13 +180,13 @@ class Controller(ABC, Generic[G]):
 
     def state(self) -> dict[str, Any]:
         """Return the quantities published on ``~/state``."""
-        return dict(
-            proxy=self.proxy,
-            s_p=self.s_p,
-            s_x=self.s_x,
-            error=self.error,
-            u_unsat=self.u_unsat,
-            u=self.u,
-            x_hat=self.x_hat,
-            v_hat=self.v_hat,
-        )
+        return {
+            "proxy": self.proxy,
+            "s_p": self.s_p,
+            "s_x": self.s_x,
+            "error": self.error,
+            "u_unsat": self.u_unsat,
+            "u": self.u,
+            "x_hat": self.x_hat,
+            "v_hat": self.v_hat,
+        }

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .base import Controller
 from ..reference import RefSample
 from ..spec import param
-from .base import Controller
 
 
 @dataclass(frozen=True)

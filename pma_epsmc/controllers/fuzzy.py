@@ -36,12 +36,12 @@ by ``u_pi``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
+from .pid import BiasIntegralGains, BiasIntegralLaw
 from ..reference import RefSample
 from ..spec import param
-from .pid import BiasIntegralGains, BiasIntegralLaw
 
 #: Linguistic levels, index 0..6 = level -3..3.
 LABELS = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")

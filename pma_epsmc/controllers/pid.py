@@ -21,9 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TypeVar
 
+from .base import ANTI_WINDUP, Controller
 from ..reference import RefSample
 from ..spec import param
-from .base import ANTI_WINDUP, Controller
 
 
 def integrate(

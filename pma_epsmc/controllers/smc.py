@@ -20,9 +20,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .base import ANTI_WINDUP, Controller
 from ..reference import RefSample
 from ..spec import param
-from .base import ANTI_WINDUP, Controller
 
 
 @dataclass(frozen=True)
