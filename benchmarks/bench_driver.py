@@ -30,12 +30,13 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from pathlib import Path
 import signal
 import subprocess
 import tempfile
 import threading
 import time
-from pathlib import Path
+
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -43,15 +44,15 @@ from sensor_msgs.msg import JointState
 
 from pma_epsmc.driver.config import DriverParams
 from pma_epsmc.driver.emulator import (
-    VENT_CODE,
     cli_process,
     read_record,
     spawn,
     stop_process,
+    VENT_CODE,
     vented_at,
     wait_until,
 )
-from pma_epsmc.nodes.controller_node import STATE_FIELDS, ControllerNode
+from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 from pma_epsmc.nodes.reference_node import ReferenceNode
 
 DOMAIN = 49

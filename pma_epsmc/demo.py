@@ -14,52 +14,48 @@ from the process id, 1-100, printed at start) and discovery is limited to
 this machine unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise, so the
 demo neither sees nor disturbs another ROS system.
 
-The recorder is the one piece of rclpy here: a node in this process that
-subscribes to every topic of the domain (the loop's from the start, others as
-discovered) and keeps ``(receive time, message)`` in memory; the bag is
-written after the run, so recording costs the loop as little as possible.
+The recorder (:class:`~pma_epsmc.nodes.recorder.Recorder`) is a node in this
+process that subscribes to every topic of the domain (the loop's from the
+start, others as discovered) and keeps ``(receive time, message)`` in memory;
+the bag is written after the run, so recording costs the loop as little as
+possible.  :func:`run_loop` can record fewer topics (the benchmark does).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+from dataclasses import dataclass, field
 import json
 import math
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
-import threading
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from .experiments import steady_start
+from .nodes.recorder import Recorder
 from .paramfile import share_file
 from .recording import (
-    LOOP_TOPICS,
     format_metrics,
     loop_metrics,
     loop_series,
+    LOOP_TOPICS,
     named,
     plot_tracking,
     read_bag,
     reference_start_ns,
     stamp_ns,
-    topic_types,
     write_bag,
 )
 from .reference import Sinusoid
 
 #: The nodes of the simulated loop, in start order.
 NODES = ("sim", "controller", "reference")
-
-#: Topics recorded reliably (events, logs); the sample-rate ones best effort (no backlog).
-_EVENT_TOPICS = ("/diagnostics", "/rosout", "/parameter_events")
 
 
 def default_domain_id() -> int:
@@ -94,114 +90,18 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _message_class(msgtype: str) -> Any:
-    pkg, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
-
-
-class Recorder:
+def runqueue_wait_seconds(pid: int) -> float:
     """
-    Subscribes to every topic of a domain and keeps what arrives (see the module docstring).
+    Time the threads of process ``pid`` have spent runnable but not running (Linux; else NaN).
 
-    ``records[topic]`` holds ``(receive_ns, serialized message)`` (raw: the
-    callback does no more than keep it), ``publish_ns[topic]`` the sender's
-    timestamps, both from the rmw message info (system clock);
-    :meth:`messages` deserializes.
+    The sum over ``/proc/PID/task/*/schedstat`` (second field, ns): waiting for
+    a CPU another process holds, as opposed to pausing on its own.
     """
-
-    def __init__(self, domain_id: int, topics: Mapping[str, str] = LOOP_TOPICS,
-                 discover: bool = True) -> None:
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("pma_epsmc_demo_recorder", context=self.context,
-                                      start_parameter_services=False)
-        self.records: dict[str, list[tuple[int, bytes]]] = {}
-        self._classes: dict[str, Any] = {}
-        self.publish_ns: dict[str, list[int]] = {}
-        self.types: dict[str, str] = {}
-        self.recording = True
-        self._skip: set[str] = set()
-        for topic, msgtype in topics.items():
-            self._subscribe(topic, msgtype)
-        if discover:
-            self.node.create_timer(0.2, self._discover)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="recorder", daemon=True)
-        self._thread.start()
-
-    def _qos(self, topic: str) -> Any:
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-        pubs = [i.qos_profile for i in self.node.get_publishers_info_by_topic(topic)]
-        reliable = topic in _EVENT_TOPICS and all(
-            q.reliability == ReliabilityPolicy.RELIABLE for q in pubs)
-        latched = bool(pubs) and all(
-            q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in pubs)
-        return QoSProfile(
-            depth=1000,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
-
-    def _subscribe(self, topic: str, msgtype: str) -> None:
-        cls = _message_class(msgtype)
-        records = self.records.setdefault(topic, [])
-        sent = self.publish_ns.setdefault(topic, [])
-        self.types[topic] = msgtype
-
-        self._classes[topic] = cls
-
-        def keep(raw: bytes, info: Mapping[str, Any]) -> None:
-            if self.recording:
-                records.append((info.get("received_timestamp") or time.time_ns(), raw))
-                sent.append(info.get("source_timestamp") or records[-1][0])
-
-        self.node.create_subscription(cls, topic, keep, self._qos(topic), raw=True)
-
-    def _discover(self) -> None:
-        for topic, msgtype in topic_types(self.node.get_topic_names_and_types()).items():
-            if topic not in self.types and topic not in self._skip:
-                try:
-                    self._subscribe(topic, msgtype)
-                except (ImportError, AttributeError, ValueError):
-                    self._skip.add(topic)  # a type this Python cannot import: not recorded
-
-    def _spin(self) -> None:
-        # Not the EventsExecutor: Jazzy's cannot hand message info (the receive time).
-        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-        executor = SingleThreadedExecutor(context=self.context)
-        executor.add_node(self.node)
-        try:
-            while not self._stop.is_set() and self.context.ok():
-                executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:
-            pass
-
-    def messages(self, topic: str, last: int = 0, start: int = 0) -> list[tuple[int, Any]]:
-        """Return the messages of ``topic`` (the last ``last``, or from ``start``), decoded."""
-        from rclpy.serialization import deserialize_message
-
-        cls = self._classes.get(topic)
-        return [(t, deserialize_message(raw, cls))
-                for t, raw in self.records.get(topic, [])[-last if last else start:]]
-
-    def count(self, topic: str) -> int:
-        """Messages recorded on ``topic`` so far."""
-        return len(self.records.get(topic, ()))
-
-    def close(self) -> None:
-        """Stop recording and shut the recorder's ROS context down."""
-        self.recording = False
-        self._stop.set()
-        self._thread.join(timeout=5.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
+    try:
+        return sum(int(stat.read_text().split()[1]) for stat in
+                   Path(f"/proc/{pid}/task").glob("*/schedstat")) * 1e-9
+    except (OSError, IndexError, ValueError):
+        return math.nan
 
 
 @dataclass
@@ -222,6 +122,8 @@ class LoopRun:
     types: dict[str, str]
     cpu: dict[str, float]  #: CPU time per wall second while the reference ran, per process
     stop_notes: list[str] = field(default_factory=list)
+    #: Run-queue wait (runnable, no CPU) per wall second while the reference ran, per process.
+    cpu_wait: dict[str, float] = field(default_factory=dict)
 
 
 class LoopError(RuntimeError):
@@ -310,12 +212,16 @@ def _progress_line(rec: Recorder, t: float) -> str:
 def run_loop(
     domain_id: int, duration: float, log_dir: Path, node_args: Mapping[str, Sequence[str]],
     startup_timeout: float = 30.0, stop_timeout: float = 3.0, progress: float = 2.0,
-    say: Callable[[str], None] = print,
+    say: Callable[[str], None] = print, topics: Mapping[str, str] = LOOP_TOPICS,
+    discover: bool = True,
 ) -> LoopRun:
     """
     Run sim + controller, then reference for ``duration`` s; return what was recorded.
 
     ``node_args`` gives each node's ROS arguments (``-p``, ``--params-file``).
+    The recorder takes ``topics`` (``{name: type}``; they must include the
+    loop's samples, ``/reference`` and ``/controller/state``) and, with
+    ``discover``, every other topic of the domain as it appears.
     Raises :class:`LoopError` if a node fails to start or dies, or the loop
     does not close within ``startup_timeout``.
     """
@@ -324,15 +230,17 @@ def run_loop(
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE",
                           env["ROS_AUTOMATIC_DISCOVERY_RANGE"])
-    rec = Recorder(domain_id)
+    rec = Recorder(domain_id, topics, discover)
     nodes = Nodes(env, log_dir)
     notes: list[str] = []
     cpu: dict[str, float] = {}
+    wait: dict[str, float] = {}
     try:
         for name in NODES[:2]:
             nodes.start(name, node_args.get(name, ()))
         say(f"started sim and controller (ROS_DOMAIN_ID={domain_id}); waiting for the loop")
-        loop_topics = [t for t in LOOP_TOPICS if t not in ("/reference", "/diagnostics")]
+        loop_topics = [t for t in topics if t in LOOP_TOPICS
+                       and t not in ("/reference", "/diagnostics")]
         _wait_for(lambda: all(rec.count(t) for t in loop_topics), nodes, startup_timeout,
                   "pressure_command answering joint_state (all of " + ", ".join(loop_topics)
                   + " recorded)")
@@ -356,6 +264,7 @@ def run_loop(
         pids = {c.name: c.proc.pid for c in nodes.children}
         pids["recorder"] = os.getpid()
         cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
+        wait0 = {k: runqueue_wait_seconds(p) for k, p in pids.items()}
         wall0 = time.monotonic()
         next_line = time.time() + progress
         while time.time() < t_ref0 + duration + 0.05:
@@ -366,13 +275,14 @@ def run_loop(
                 say(_progress_line(rec, time.time() - t_ref0))
         wall = time.monotonic() - wall0
         cpu = {k: (cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()}
+        wait = {k: (runqueue_wait_seconds(p) - wait0[k]) / wall for k, p in pids.items()}
         rec.recording = False
     finally:
         rec.recording = False
         notes = nodes.stop(stop_timeout)
         rec.close()
     records = {t: rec.messages(t) for t in rec.records}
-    return LoopRun(records, rec.publish_ns, rec.types, cpu, notes)
+    return LoopRun(records, rec.publish_ns, rec.types, cpu, notes, wait)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

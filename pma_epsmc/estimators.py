@@ -42,9 +42,17 @@ class VelocityEstimator:
         self.x = x
         self.v = v
 
-    def update(self, y: float) -> tuple[float, float]:
-        """Take one position sample; return the estimated ``(x, v)``."""
-        xp = self.x + self.dt * self.v
+    def update(self, y: float, periods: int = 1) -> tuple[float, float]:
+        """
+        Take one position sample; return the estimated ``(x, v)``.
+
+        ``periods`` > 1: the sample comes after missed ones (a late or lost
+        message); the state is predicted over all of them before the correction,
+        as an observer with missing measurements does, so a gap does not make the
+        estimate lag.
+        """
+        h = self.dt if periods <= 1 else periods * self.dt
+        xp = self.x + h * self.v
         r = y - xp
         self.x = xp + self._alpha * r
         self.v += self._beta_dt * r

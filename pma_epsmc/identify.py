@@ -28,18 +28,18 @@ constant regressor absorbing ``F0/M - g``.  The EPSMC law (eq. 11) uses only
 control.
 
 The experiment runs on any object with the :class:`Rig` API, so a rig behind
-the driver node's topics can be plugged in unchanged (``--rig driver`` is for
-later); ``--rig sim`` uses :class:`pma_epsmc.rig.SimRig`.
+the driver node's topics is plugged in unchanged (``--rig ros``,
+:mod:`pma_epsmc.nodes.ros_rig`); ``--rig sim`` uses :class:`pma_epsmc.rig.SimRig`.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
-import sys
 from dataclasses import dataclass
 from datetime import datetime, timezone
+import math
+import sys
 from typing import Callable, Optional, Protocol
 
 import numpy as np
@@ -424,8 +424,15 @@ def plot(report: FitReport, path: str) -> None:
 def configure(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``pma-epsmc identify``."""
     parser.add_argument(
-        "--rig", choices=("sim",), default="sim",
-        help="rig to excite: the simulated rig (a rig behind the driver node comes later)",
+        "--rig", choices=("sim", "ros"), default="sim",
+        help="rig to excite: the simulated rig, or the one behind joint_state/pressure_command"
+        " (the driver node; stop the controller first)",
+    )
+    parser.add_argument(
+        "--p-low", type=float, default=Excitation.p_low, help="lowest pressure command [Pa]"
+    )
+    parser.add_argument(
+        "--p-high", type=float, default=Excitation.p_high, help="highest pressure command [Pa]"
     )
     parser.add_argument("--plant", metavar="FILE", help="rig YAML for the simulated rig")
     parser.add_argument("--seed", type=int, help="seed of rig noise and excitation phases")
@@ -441,6 +448,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="model parameter file to write",
     )
     parser.add_argument("--plot", metavar="PATH", help="save a validation plot (PNG)")
+    parser.add_argument(
+        "--ros-args", nargs=argparse.REMAINDER, default=[],
+        help="--rig ros: ROS arguments (e.g. --ros-args -r __ns:=/left), to the end",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -453,10 +464,24 @@ def run(args: argparse.Namespace) -> int:
     params = RigParams.load(args.plant) if args.plant else RigParams()
     if args.seed is not None:
         params = dataclasses.replace(params, seed=args.seed)
-    excitation = Excitation(duration=args.duration, seed=params.seed)
-    source = f"SimRig ({args.plant or 'nominal pma-bench-v1'})"
-    say(f"identify: exciting {source} open loop for {args.duration:g} s, seed {params.seed}")
-    data = experiment(SimRig(params), excitation, progress=say)
+    excitation = Excitation(
+        duration=args.duration, p_low=args.p_low, p_high=args.p_high, seed=params.seed
+    )
+    if args.rig == "ros":
+        from .nodes.ros_rig import ros_rig, RosRigError
+
+        try:
+            with ros_rig(["--ros-args", *args.ros_args], excitation.p_low) as rig:
+                source = f"RosRig ({rig.topics[0]}, {rig.topics[1]})"
+                say(f"identify: exciting {source} open loop for {args.duration:g} s")
+                data = experiment(rig, excitation, progress=say)
+        except RosRigError as err:
+            say(f"identify: {err}")
+            return 1
+    else:
+        source = f"SimRig ({args.plant or 'nominal pma-bench-v1'})"
+        say(f"identify: exciting {source} open loop for {args.duration:g} s, seed {params.seed}")
+        data = experiment(SimRig(params), excitation, progress=say)
     data = dataclasses.replace(data, source=source)
     say("identify: fitting and validating")
     try:

@@ -17,14 +17,14 @@ names as attributes (rclpy messages and rosbags' decoded messages both are).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import importlib.util
 import json
 import math
 import os
+from pathlib import Path
 import re
 import sys
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional, Sequence, Union
 
 import numpy as np
@@ -228,7 +228,7 @@ def read_bag(path: PathLike) -> tuple[dict[str, list[tuple[int, Any]]], dict[str
     are complete and match the data.
     """
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     out: dict[str, list[tuple[int, Any]]] = {}
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.EMPTY)) as reader:

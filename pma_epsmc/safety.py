@@ -14,8 +14,8 @@ time, so it is unit-tested with a fake clock:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 from .reference import RefSample

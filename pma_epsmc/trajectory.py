@@ -12,11 +12,14 @@ Two ways a set-point reaches the controller (plain Python, no ROS):
   control sample; positions alone are smoothed by an integrator-chain
   observer (:class:`~pma_epsmc.estimators.ChainObserver`), which gives
   consistent velocity and acceleration without differentiating noise.
+  :class:`StreamClock` says when a streamed set-point was taken, so that one
+  delayed on its way is extrapolated from its own time, not its arrival.
 """
 
 from __future__ import annotations
 
 import bisect
+import collections
 from typing import Optional, Sequence
 
 import numpy as np
@@ -238,3 +241,44 @@ class SetpointStream:
             return RefSample(p.x + s * (p.v + 0.5 * s * p.a))
         z = self.observer.update(p.x)
         return RefSample(float(z[0]), float(z[1]), float(z[2]))
+
+
+class StreamClock:
+    """
+    The local time a streamed set-point was taken at, from its source's own time.
+
+    A set-point carries its source's time (``time_from_start``); the offset to
+    the local clock is the smallest ``arrival - source time`` of the last
+    ``window`` seconds, the least delayed arrival, so a point held up on its
+    way (a preempted sender, a busy receiver) is placed where it belongs.
+    A source time that does not advance (a restarted or untimed source, such
+    as one that always sends 0) starts over from the arrival, as does a
+    placement more than ``max_age`` seconds before the arrival (a source whose
+    time runs slower than the local clock); either way the arrival time is
+    the answer then.
+    """
+
+    def __init__(self, window: float = 1.0, max_age: float = 0.1) -> None:
+        self.window = window
+        self.max_age = max_age
+        self._offsets: collections.deque[tuple[float, float]] = collections.deque()
+        self._last: Optional[float] = None
+
+    def place(self, arrival: float, source_time: float) -> float:
+        """Return the local time [s] of a set-point that arrived at ``arrival`` [s]."""
+        offsets = self._offsets
+        if self._last is not None and source_time <= self._last:
+            offsets.clear()
+        self._last = source_time
+        offset = arrival - source_time
+        while offsets and offsets[-1][1] >= offset:  # the front is the window's minimum
+            offsets.pop()
+        offsets.append((arrival, offset))
+        while offsets[0][0] < arrival - self.window:
+            offsets.popleft()
+        placed = source_time + offsets[0][1]
+        if arrival - placed > self.max_age:
+            offsets.clear()
+            offsets.append((arrival, offset))
+            placed = arrival
+        return placed

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
-import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
+import yaml
 
 from pma_epsmc.recording import message_definition, plain, read_bag, reference_start_ns, write_bag
 

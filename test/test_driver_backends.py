@@ -12,17 +12,19 @@ import os
 import tty
 import types
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import pytest
+import serial
 
 from pma_epsmc.driver.backend import BackendError, BackendUnavailable
 from pma_epsmc.driver.chain import ValveLimits
 from pma_epsmc.driver.comedi import ComediBackend, ComediParams, ComediRange, load_library
 from pma_epsmc.driver.config import DriverParams, make_backend
-from pma_epsmc.driver.emulator import EmulatedBackend
+from pma_epsmc.driver.emulator import EmulatedBackend, Firmware
 from pma_epsmc.driver.nidaqmx_backend import NidaqmxBackend, NidaqmxParams
 from pma_epsmc.driver.serial_backend import SerialBackend, SerialParams
+from pma_epsmc.rig import SimRig
 
 HAVE_LIBCOMEDI = ctypes.util.find_library("comedi") is not None
 HAVE_NIDAQMX = importlib.util.find_spec("nidaqmx") is not None
@@ -325,6 +327,60 @@ def test_serial_port_that_never_answers_is_unavailable():
     finally:
         os.close(master)
         os.close(slave)
+
+
+class SlowHostPort:
+    """
+    Fake pyserial port (named as such) on the emulated :class:`Firmware`.
+
+    The board's clock advances one period per read: the host is slower than
+    the board, so a new sample is always waiting when a read returns (a
+    start-up stall of the driver process).  Gives up after ``MAX_READS``.
+    """
+
+    MAX_READS = 1000
+    last: "SlowHostPort"
+
+    def __init__(self, *args, **kwargs):
+        SlowHostPort.last = self
+        self.fw = Firmware(SimRig(), timeout_ms=100)
+        self.now = 0.0
+        self.reads = 0
+        self.waiting = b""
+
+    @property
+    def in_waiting(self):
+        return len(self.waiting)
+
+    def reset_input_buffer(self):
+        self.waiting = b""
+
+    def write(self, data):
+        self.waiting += self.fw.receive(data, self.now)
+
+    def read(self, size):
+        self.reads += 1
+        if self.reads > self.MAX_READS:
+            raise OSError("the host never stopped reading")
+        out, self.now = self.waiting, self.now + 1e-3
+        self.waiting = self.fw.tick(self.now)
+        return out
+
+    def close(self):
+        pass
+
+
+def test_serial_host_slower_than_the_board_answers_every_sample(monkeypatch):
+    monkeypatch.setattr(serial, "Serial", SlowHostPort)
+    backend = SerialBackend(SerialParams(firmware_timeout=0.1))
+    backend.open()
+    backend.enable()
+    for _ in range(300):  # 300 board periods, three firmware timeouts
+        backend.read_position_voltage()
+        backend.write_valve_voltage(1.0)
+    fw = SlowHostPort.last.fw
+    assert fw.armed and not fw.timed_out
+    assert fw.code == backend.dac.code(1.0)
 
 
 @pytest.mark.parametrize(

@@ -6,14 +6,14 @@ import pytest
 
 from pma_epsmc.driver.chain import (
     Dac,
+    load_zero,
+    save_zero,
     SensorCalibration,
     SensorChain,
     SensorChecks,
     ValveChain,
     ValveLimits,
     ValveScale,
-    load_zero,
-    save_zero,
 )
 
 DAC_0_5 = Dac(0.0, 5.0, 4095)  # the serial rig's 12-bit DAC

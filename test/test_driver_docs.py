@@ -1,8 +1,8 @@
 """The driver's documents agree with the code: config/driver.yaml and docs/serial-protocol.md."""
 
 import dataclasses
-import re
 from pathlib import Path
+import re
 
 import pytest
 import yaml
@@ -57,7 +57,7 @@ def table(header):
 
 def test_constants_agree_with_protocol_py():
     (rows,) = table(["constant", "value"])
-    values = {name: value for name, value in rows}
+    values = dict(rows)
     assert bytes.fromhex(values["sync"]) == P.SYNC
     assert int(values["protocol version"]) == P.VERSION
     assert int(values["maximum payload [bytes]"]) == P.MAX_PAYLOAD

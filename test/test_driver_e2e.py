@@ -26,9 +26,9 @@ import subprocess
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -41,7 +41,7 @@ from pma_epsmc.driver.emulator import (
     vented_at,
     wait_until,
 )
-from pma_epsmc.nodes.controller_node import STATE_FIELDS, ControllerNode
+from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 from pma_epsmc.nodes.reference_node import ReferenceNode
 
 STALL = 0.3

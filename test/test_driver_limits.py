@@ -12,9 +12,9 @@ as the serial and NI-DAQmx backends do; comedi's own rounding is checked in
 
 import math
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import pytest
 
 from pma_epsmc.driver.chain import Dac, ValveChain, ValveLimits, ValveScale
 

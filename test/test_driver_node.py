@@ -17,11 +17,11 @@ import os
 import threading
 import time
 
-import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
+import pytest
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, JointState
@@ -263,3 +263,37 @@ def test_configure_failure_is_reported_and_leaves_it_unconfigured(make_rig):
     assert rig.wait(lambda: rig.fault_status() is not None)
     assert "cannot open serial port /dev/ttyPMA-none" in rig.fault_status().message
     assert rig.driver.state == "unconfigured" and not rig.driven()
+
+
+def stall_host(rig, seconds):
+    """Stop the whole driver (sampling thread and callbacks) as a blocked DDS call does."""
+    with rig.driver._lock:
+        time.sleep(seconds)
+
+
+def counter(rig, key):
+    values = [kv.value for s in rig.diagnostics for kv in s.values if kv.key == key]
+    return values[-1] if values else None
+
+
+def test_board_timeout_before_any_command_re_arms(make_rig):
+    rig = make_rig()
+    assert rig.wait(lambda: len(rig.samples) > 20)
+    stall_host(rig, 0.8)  # longer than the firmware timeout (0.5 s)
+    assert rig.wait(lambda: any(e.event == "timeout" for e in rig.events()))
+    assert rig.wait(lambda: counter(rig, "board_timeouts") == "1")
+    rig.command = 2e5
+    assert rig.wait(rig.driven)
+    assert rig.fault_status() is None
+
+
+def test_board_timeout_while_driving_latches(make_rig):
+    rig = make_rig()
+    rig.command = 2e5
+    assert rig.wait(rig.driven)
+    stall_host(rig, 0.8)
+    assert rig.wait(lambda: rig.fault_status() is not None)
+    assert "own command timeout" in rig.fault_status().message
+    t = time.monotonic()
+    time.sleep(0.3)
+    assert vented_at(rig.events(), t) == t

@@ -3,7 +3,7 @@
 import pytest
 
 from pma_epsmc.driver import protocol as P
-from pma_epsmc.driver.emulator import DAC, VENT_CODE, Event, Firmware, vented_at
+from pma_epsmc.driver.emulator import DAC, Event, Firmware, VENT_CODE, vented_at
 from pma_epsmc.rig import SimRig
 
 

@@ -3,7 +3,10 @@
 import numpy as np
 import pytest
 
+from pma_epsmc.controllers import LoopConfig, make, REGISTRY
 from pma_epsmc.estimators import ChainObserver, VelocityEstimator
+from pma_epsmc.model import PmaModel
+from pma_epsmc.reference import RefSample
 
 DT = 1e-3
 BW = 20.0  # Hz: settles in well under a second at 1 kHz
@@ -73,6 +76,28 @@ def test_consistent_sample_after_reset_changes_nothing():
     est = VelocityEstimator(BW, DT)
     est.reset(0.02, 0.1)
     assert est.update(0.02 + 0.1 * DT) == pytest.approx((0.02 + 0.1 * DT, 0.1), abs=1e-15)
+
+
+def test_sample_after_missed_ones_is_predicted_over_the_gap():
+    # On a ramp the observer is exact; a sample after 5 missed periods must keep it exact.
+    est = VelocityEstimator(BW, DT)
+    est.reset(0.02, 0.1)
+    x, v = est.update(0.02 + 0.1 * 6 * DT, periods=6)
+    assert (x, v) == pytest.approx((0.02 + 0.1 * 6 * DT, 0.1), abs=1e-15)
+
+
+def test_controller_observer_follows_a_ramp_across_a_sample_gap():
+    # A lost or late joint_state message: the law's velocity must not jump at the gap.
+    ctrl = make("pid", REGISTRY["pid"].Gains(), LoopConfig(), PmaModel())
+    slope = 0.02
+    times = [k * DT for k in range(400)] + [(400 + 5 + k) * DT for k in range(50)]
+    ctrl.reset(0.0, 0.0)
+    v_hat = []
+    for t in times:
+        ctrl.update(t, 0.005 + slope * t, RefSample(0.01))
+        v_hat.append(ctrl.v_hat)
+    assert v_hat[399] == pytest.approx(slope, rel=1e-3)
+    assert max(abs(v - slope) for v in v_hat[400:]) < 1e-3 * slope
 
 
 @pytest.mark.parametrize("cls", [VelocityEstimator, lambda bw, dt: ChainObserver(2, bw, dt)])

@@ -11,10 +11,10 @@ import pytest
 from pma_epsmc.cli import main
 from pma_epsmc.identify import (
     Excitation,
-    FitOptions,
-    IdData,
     experiment,
     fit,
+    FitOptions,
+    IdData,
     lowpass,
     nrmse_fit,
     simulate,

@@ -9,14 +9,14 @@ stamp.
 
 import math
 
-import pytest
 from builtin_interfaces.msg import Duration
+import pytest
 from rosharness import Graph, settle, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pma_epsmc.nodes.common import from_sec
-from pma_epsmc.nodes.controller_node import STATE_FIELDS, ControllerNode
+from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 from pma_epsmc.nodes.sim_node import SimNode
 
 DOMAIN = 12
@@ -87,13 +87,13 @@ def loop():
 
 
 BAD_SAMPLES = {
-    "nan position": ("non-finite sample", dict(position=[math.nan])),
-    "inf position": ("non-finite sample", dict(position=[math.inf])),
-    "position beyond the sensor range": ("sample out of range", dict(position=[0.5])),
-    "two positions for one name": ("wrong-length arrays", dict(position=[0.0, 0.0])),
-    "no position": ("wrong-length arrays", dict(position=[])),
-    "two velocities for one position": ("wrong-length arrays", dict(velocity=[0.0, 0.0])),
-    "nan velocity": ("non-finite velocity", dict(velocity=[math.nan])),
+    "nan position": ("non-finite sample", {"position": [math.nan]}),
+    "inf position": ("non-finite sample", {"position": [math.inf]}),
+    "position beyond the sensor range": ("sample out of range", {"position": [0.5]}),
+    "two positions for one name": ("wrong-length arrays", {"position": [0.0, 0.0]}),
+    "no position": ("wrong-length arrays", {"position": []}),
+    "two velocities for one position": ("wrong-length arrays", {"velocity": [0.0, 0.0]}),
+    "nan velocity": ("non-finite velocity", {"velocity": [math.nan]}),
 }
 
 
@@ -134,12 +134,12 @@ def test_good_sample_reaches_the_law(loop):
 
 
 BAD_POINTS = {
-    "nan position": ("non-finite reference", dict(positions=[math.nan])),
-    "inf velocity": ("non-finite reference", dict(positions=[0.01], velocities=[math.inf])),
-    "two positions": ("wrong-length arrays", dict(positions=[0.01, 0.02])),
-    "no position": ("wrong-length arrays", dict(positions=[])),
+    "nan position": ("non-finite reference", {"positions": [math.nan]}),
+    "inf velocity": ("non-finite reference", {"positions": [0.01], "velocities": [math.inf]}),
+    "two positions": ("wrong-length arrays", {"positions": [0.01, 0.02]}),
+    "no position": ("wrong-length arrays", {"positions": []}),
     "acceleration without velocity": (
-        "wrong-length arrays", dict(positions=[0.01], accelerations=[0.0])),
+        "wrong-length arrays", {"positions": [0.01], "accelerations": [0.0]}),
 }
 
 

@@ -11,19 +11,19 @@ with the node's safety layer in the loop.
 
 import math
 
+from builtin_interfaces.msg import Duration
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Duration
 from rosharness import Graph, wait_for
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from pma_epsmc.config import RIG_FILE, load_gains, load_model
+from pma_epsmc.config import load_gains, load_model, RIG_FILE
 from pma_epsmc.experiments import PAPER_REFERENCE, track
 from pma_epsmc.metrics import max_error, mean_abs_error
 from pma_epsmc.nodes.common import EVENT_QOS, from_sec
 from pma_epsmc.nodes.controller_node import ControllerNode
-from pma_epsmc.nodes.sim_node import TRUE_FIELDS, SimNode
+from pma_epsmc.nodes.sim_node import SimNode, TRUE_FIELDS
 from pma_epsmc.paramfile import require_share_file
 from pma_epsmc.rig import RigParams
 

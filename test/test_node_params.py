@@ -14,7 +14,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pma_epsmc.nodes.common import EVENT_QOS
 from pma_epsmc.nodes.controller_node import ControllerNode
-from pma_epsmc.nodes.sim_node import TRUE_FIELDS, SimNode
+from pma_epsmc.nodes.sim_node import SimNode, TRUE_FIELDS
 
 DOMAIN = 13
 NODE = "/controller"

@@ -4,8 +4,8 @@ Every subscription and every output works with default QoS (``ros2 topic pub/ech
 Default QoS is reliable, keep last 10, volatile.
 """
 
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+import pytest
 from rosharness import Graph, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool

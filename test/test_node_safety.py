@@ -14,7 +14,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from pma_epsmc.nodes.controller_node import STATE_FIELDS, ControllerNode
+from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 
 DOMAIN = 11
 P_MIN = 5.0e3

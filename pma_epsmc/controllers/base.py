@@ -144,7 +144,7 @@ class Controller(ABC, Generic[G]):
         if not dt > 0.0:
             return self.u
         self._t = t
-        x_hat, v_hat = self.estimator.update(y)
+        x_hat, v_hat = self.estimator.update(y, round(dt / self.loop.nominal_dt))
         if v_meas is not None:
             v_hat = v_meas
         self.x_hat, self.v_hat = x_hat, v_hat

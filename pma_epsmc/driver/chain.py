@@ -18,9 +18,9 @@ Everything here is pure (no I/O apart from the zero file, time injected).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 import datetime
 import math
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Optional, Union
 

@@ -20,13 +20,13 @@ keeps its last voltage; such a rig needs a hardware relief valve or watchdog
 from __future__ import annotations
 
 import ctypes
-import errno
 from dataclasses import dataclass
+import errno
 from typing import Any, Optional
 
-from ..spec import param
 from .backend import Backend, BackendError, BackendUnavailable
 from .chain import Dac
+from ..spec import param
 
 #: The shared library, by its SONAME.
 LIBRARY = "libcomedi.so.0"
@@ -256,4 +256,4 @@ class ComediBackend(Backend):
 
     def status(self) -> dict[str, Any]:
         """Device and resolution for the diagnostics."""
-        return dict(device=self.params.device, ao_lsb=self._dac.lsb if self._dac else 0.0)
+        return {"device": self.params.device, "ao_lsb": self._dac.lsb if self._dac else 0.0}

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..spec import param, validate
 from .backend import Backend
 from .chain import SensorCalibration, SensorChecks, ValveLimits, ValveScale
 from .comedi import ComediBackend, ComediParams
 from .emulator import EmulatedBackend
 from .nidaqmx_backend import NidaqmxBackend, NidaqmxParams
 from .serial_backend import SerialBackend, SerialParams
+from ..spec import param, validate
 
 #: Backend names, as the ``backend`` parameter takes them.
 BACKENDS = ("emulated", "serial", "comedi", "nidaqmx")

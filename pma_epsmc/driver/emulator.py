@@ -23,20 +23,20 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from pathlib import Path
 import random
 import signal
 import subprocess
 import sys
 import time
 import tty
-from pathlib import Path
 from typing import Any, Callable, NamedTuple, Optional, TextIO, Union
 
-from ..rig import RigParams, SimRig
 from . import protocol as P
 from .backend import BackendError, BackendUnavailable
 from .chain import Dac, ValveScale
 from .serial_backend import SerialBackend, SerialParams
+from ..rig import RigParams, SimRig
 
 #: The emulated board: a 16-bit ADC and a 12-bit DAC, both over 0-5 V.
 ADC = Dac(0.0, 5.0, 0xFFFF)

@@ -12,13 +12,13 @@ or watchdog (``docs/wiring.md``).
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
+import importlib
 from typing import Any
 
-from ..spec import param
 from .backend import Backend, BackendError, BackendUnavailable
 from .chain import Dac
+from ..spec import param
 
 #: Terminal configurations offered (names of ``nidaqmx.constants.TerminalConfiguration``).
 TERMINALS = ("RSE", "NRSE", "DIFF", "DEFAULT")
@@ -173,7 +173,7 @@ class NidaqmxBackend(Backend):
     def status(self) -> dict[str, Any]:
         """Channels and late sample clocks for the diagnostics."""
         p = self.params
-        return dict(ai=p.ai_channel, ao=p.ao_channel, late_sample_clocks=self.late)
+        return {"ai": p.ai_channel, "ao": p.ao_channel, "late_sample_clocks": self.late}
 
 
 def _terminal(kinds: Any, name: str) -> Any:

@@ -17,9 +17,9 @@ the host sees late or lost commands.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+import struct
 from typing import NamedTuple, TypeVar, Union
 
 SYNC = b"\xa5\x5a"

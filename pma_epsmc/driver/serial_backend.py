@@ -13,15 +13,15 @@ the board venting on its own timeout, a port that disappears.
 from __future__ import annotations
 
 import collections
+from dataclasses import dataclass
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-from ..spec import param
 from . import protocol as P
 from .backend import Backend, BackendError, BackendUnavailable
 from .chain import Dac
+from ..spec import param
 
 #: Window over which link errors are counted against ``max_link_errors`` [s].
 ERROR_WINDOW = 1.0
@@ -57,6 +57,10 @@ class SerialParams:
     )
 
 
+class BoardTimeout(BackendError):
+    """The board vented and disarmed on its own command timeout: the host fell silent."""
+
+
 def _lag(sent: int, acked: int) -> int:
     return (sent - acked) & 0xFFFF
 
@@ -88,7 +92,9 @@ class SerialBackend(Backend):
         self._seen_rx_errors: Optional[int] = None
         self.info: Optional[P.Info] = None
         self._adc: Optional[Dac] = None
-        self.counts = dict(samples=0, skipped=0, naks=0, link_errors=0, board_rx_errors=0)
+        self.counts = {
+            "samples": 0, "skipped": 0, "naks": 0, "link_errors": 0, "board_rx_errors": 0,
+        }
         self.ack_lag = 0
 
     def set_tolerances(self, params: SerialParams) -> None:
@@ -140,10 +146,18 @@ class SerialBackend(Backend):
         self._arm_seq = self._send(P.Type.ARM, P.pack_u16(timeout_ms))
 
     def read_position_voltage(self) -> float:
-        """Wait for the board's next sample (the freshest, if several are queued)."""
+        """
+        Wait for the board's next sample (the freshest, if several are queued).
+
+        Returns after the first read that completes a sample: each read takes
+        every byte waiting, so a backlog is skipped at once.  Waiting for the
+        port to fall quiet instead would never return on a host slower than
+        the board's period, and the host, which answers samples, would
+        fall silent until the board's command timeout vented the valve.
+        """
         deadline = self._clock() + self.params.sample_timeout
         latest: Optional[P.Sample] = None
-        while True:
+        while latest is None:
             expired = self._clock() > deadline  # before the read: a stalled host reads once more
             for frame in self._receive():
                 if frame.type == P.Type.SAMPLE:
@@ -154,8 +168,6 @@ class SerialBackend(Backend):
                 elif frame.type == P.Type.NAK:
                     self.counts["naks"] += 1
             self._check_link()
-            if latest is not None and not self._port.in_waiting:
-                break
             if expired and latest is None:
                 raise BackendError(
                     f"no sample from the board for {self.params.sample_timeout * 1e3:.0f} ms "
@@ -182,7 +194,7 @@ class SerialBackend(Backend):
             )
         if self._arm_seq is not None and _lag(s.ack_seq, self._arm_seq) < 0x8000:
             if s.flags & P.Flag.TIMEOUT:
-                raise BackendError("board vented on its own command timeout (host too slow)")
+                raise BoardTimeout("board vented on its own command timeout (host too slow)")
             if not s.flags & P.Flag.ARMED:
                 raise BackendError("board disarmed the valve by itself")
 

@@ -16,15 +16,16 @@ QoS (see docs/ros-interface.md):
 from __future__ import annotations
 
 import collections
+import gc
 import signal
 import sys
 import threading
 from typing import Callable, Mapping, Optional, Sequence, TypeVar, Union
 
-import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -127,7 +128,11 @@ def main_for(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
     Run one node until SIGINT/SIGTERM or shutdown; the body of every node's ``main``.
 
     A configuration error (bad parameter, unreadable file) is printed as one
-    line and gives exit code 2, not a traceback.
+    line and gives exit code 2, not a traceback.  Once the node is built,
+    everything allocated so far is moved out of the garbage collector's view
+    (:func:`gc.freeze`): a full collection then walks the few objects made
+    since, not the ~40 000 of rclpy, NumPy and the node (~9 ms on a small
+    machine, nine missed periods of a 1 kHz loop).
     """
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -139,6 +144,7 @@ def main_for(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
     code = 0
     try:
         node = factory()
+        gc.freeze()
         executor = make_executor()
         executor.add_node(node)
         spin_until(executor, stop)

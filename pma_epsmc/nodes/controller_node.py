@@ -15,8 +15,8 @@ Topics, services and QoS: docs/ros-interface.md.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -26,26 +26,34 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from .common import (
+    diagnostics,
+    EVENT_QOS,
+    main_for,
+    SAMPLE_PUB,
+    SAMPLE_SUB,
+    steady_clock,
+    to_sec,
+    Window,
+)
+from .params import Params, replace_values
 from ..config import CONTROLLER_NODE, GAINS_FILE, MODEL_FILE
-from ..controllers import REGISTRY, Controller, LoopConfig, make
+from ..controllers import Controller, LoopConfig, make, REGISTRY
 from ..model import PmaModel
 from ..paramfile import load_param_file, section, share_file
 from ..reference import RefSample
-from ..safety import ESTOP, RUNNING, TIMEOUT, SafetyConfig, Supervisor, check_reference
-from ..safety import check_sample, check_stamp
-from ..spec import param
-from ..trajectory import SetpointStream, Trajectory
-from .common import (
-    EVENT_QOS,
-    SAMPLE_PUB,
-    SAMPLE_SUB,
-    Window,
-    diagnostics,
-    main_for,
-    steady_clock,
-    to_sec,
+from ..safety import (
+    check_reference,
+    check_sample,
+    check_stamp,
+    ESTOP,
+    RUNNING,
+    SafetyConfig,
+    Supervisor,
+    TIMEOUT,
 )
-from .params import Params, replace_values
+from ..spec import param
+from ..trajectory import SetpointStream, StreamClock, Trajectory
 
 #: Default node name; shipped parameter files use ``/**/controller``.
 NODE_NAME = CONTROLLER_NODE
@@ -174,6 +182,7 @@ class ControllerNode(Node):
         self.stream = SetpointStream(
             self.cfg.reference_bandwidth_hz, self.loop.nominal_dt, self.cfg.reference_horizon
         )
+        self.stream_clock = StreamClock(max_age=self.cfg.reference_horizon)
         self.trajectory: Optional[Trajectory] = None
         params.start(check=self._check)
 
@@ -364,8 +373,10 @@ class ControllerNode(Node):
             if ref.x != x:  # clamped into the workspace: a set-point at rest there
                 v = a = None
         self.trajectory = None
-        self.stream.push(self.get_clock().now().nanoseconds * 1e-9, ref.x,
-                         None if v is None else ref.v, None if a is None else ref.a)
+        # placed at the time it was taken (its time_from_start), not when it got here
+        t = self.stream_clock.place(self.get_clock().now().nanoseconds * 1e-9,
+                                    to_sec(msg.time_from_start))
+        self.stream.push(t, ref.x, None if v is None else ref.v, None if a is None else ref.a)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         """Take a whole trajectory; header.stamp zero means it starts on receipt."""

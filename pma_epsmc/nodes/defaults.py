@@ -17,15 +17,15 @@ any that differs from what the declarations give.
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
+import tempfile
 from typing import Any, Optional, Sequence
 
-from ..paramfile import write_param_file
-from .controller_node import FILE_GROUPS, ControllerFiles, parameter_groups
+from .controller_node import ControllerFiles, FILE_GROUPS, parameter_groups
 from .params import ros_values
 from .reference_node import KINDS, ReferenceNodeConfig
 from .sim_node import SimNodeConfig
+from ..paramfile import write_param_file
 
 #: node name -> shipped file (relative to the package root).
 FILES = {

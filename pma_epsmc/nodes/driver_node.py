@@ -19,7 +19,9 @@ The valve is vented, and the reason reported on ``/diagnostics``, when the
 node is not active, when no fresh command came for ``command_timeout``, on a
 latched ``estop`` (std_msgs/Bool true), on an implausible sensor sample, on
 any backend error, and on shutdown or SIGINT/SIGTERM.  Faults and e-stops
-latch until ``~/reset`` (std_srvs/Trigger; reopens a failed backend).
+latch until ``~/reset`` (std_srvs/Trigger; reopens a failed backend); the one
+exception is the serial board's own command timeout before any command was
+driven since activation, after which the valve is re-armed (still vented).
 ``~/zero`` (Trigger) sets x = 0 at the current, vented position and persists
 it to ``zero_file``, reloaded at configure.
 
@@ -37,8 +39,9 @@ import threading
 import time
 from typing import Any, Optional, Sequence
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
@@ -47,13 +50,13 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from ..driver.backend import Backend, BackendError
-from ..driver.chain import SensorChain, ValveChain, load_zero, save_zero
-from ..driver.config import DriverParams, make_backend
-from ..driver.serial_backend import SerialBackend
-from ..paramfile import PACKAGE
-from .common import EVENT_QOS, SAMPLE_PUB, SAMPLE_SUB, Window, steady_clock, to_sec
+from .common import EVENT_QOS, SAMPLE_PUB, SAMPLE_SUB, steady_clock, to_sec, Window
 from .params import Params
+from ..driver.backend import Backend, BackendError
+from ..driver.chain import load_zero, save_zero, SensorChain, ValveChain
+from ..driver.config import DriverParams, make_backend
+from ..driver.serial_backend import BoardTimeout, SerialBackend
+from ..paramfile import PACKAGE
 
 NODE_NAME = "driver"
 
@@ -279,14 +282,39 @@ class DriverNode(LifecycleNode):
             try:
                 v = backend.read_position_voltage()
                 self._on_sample(v, self._now())
+            except BoardTimeout as exc:
+                if not self._rearm_after(exc):
+                    self._backend_error(exc)
+                    return
             except BackendError as exc:
                 self._backend_error(exc)
                 return
             except Exception as exc:  # a bug or a dead context: vent, never leave it driven
                 with self._lock:
                     self._disarm()
-                self.get_logger().error(f"sampling stopped: {exc!r}")
+                if self.context.ok():  # else SIGINT/SIGTERM shut the context down mid-sample
+                    self.get_logger().error(f"sampling stopped: {exc!r}")
                 return
+
+    def _rearm_after(self, exc: BoardTimeout) -> bool:
+        """
+        Re-arm after the board's own timeout if the valve was not driven since activation.
+
+        A host stall before the first command (DDS discovery, see
+        docs/serial-protocol.md) leaves nothing to recover from: the valve
+        stays vented until a fresh command, as after activation.  A stall
+        while driving is a fault (False), latched until ``~/reset``.
+        """
+        with self._lock:
+            if self._command is not None or not self._armed:
+                return False
+            self.counts["board_timeouts"] += 1
+            self._armed = False
+            self._arm()
+            rearmed = self._armed
+        if rearmed:
+            self.get_logger().warning(f"{exc} before any command: re-armed")
+        return rearmed
 
     def _on_sample(self, v: float, now: float) -> None:
         self._take_params()
@@ -521,6 +549,10 @@ def main(args: Optional[Sequence[str]] = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # else SIGINT/SIGTERM shut the context down while spin built its wait set
     except ValueError as exc:
         print(f"{PACKAGE}: {exc}", file=sys.stderr)
         return 2

@@ -49,7 +49,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..spec import ParamSpec, from_mapping, specs
+from ..spec import from_mapping, ParamSpec, specs
 
 T = TypeVar("T")
 

@@ -14,18 +14,18 @@ Each kind's shape is a parameter group (``sinusoid.*``, ``step.*``, ...);
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Optional, Sequence
 
 from builtin_interfaces.msg import Duration
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from .common import EVENT_QOS, from_sec, main_for, SAMPLE_PUB, steady_clock
+from .params import Params
 from ..reference import Chirp, MultiSine, Ramp, Reference, Sinusoid, Step
 from ..spec import param
-from .common import EVENT_QOS, SAMPLE_PUB, from_sec, main_for, steady_clock
-from .params import Params
 
 NODE_NAME = "reference"
 

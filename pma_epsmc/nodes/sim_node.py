@@ -3,8 +3,10 @@ The ``sim`` node: the simulated rig (:class:`~pma_epsmc.rig.SimRig`) on ROS topi
 
 Real-time mode (default): a steady-clock timer steps the rig at ``1/dt`` on
 wall time (catching up missed periods, counted as late) and publishes the
-measured position on ``joint_state`` stamped with the node's clock; the latest
-``pressure_command`` is applied to the valve as it arrives.
+measured position on ``joint_state``, stamped with the node's clock at the
+instant the rig's state belongs to (the start time plus ``k dt``, not the
+moment a late tick happens to publish it); the latest ``pressure_command`` is
+applied to the valve as it arrives.
 
 Lockstep mode (``lockstep: true``): one plant step per received command that
 answers the pending sample (same stamp); samples are stamped with the rig's
@@ -17,31 +19,32 @@ The true state (position, velocity, valve pressure) is published on
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Optional, Sequence
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
+from .common import (
+    diagnostics,
+    EVENT_QOS,
+    from_sec,
+    main_for,
+    SAMPLE_PUB,
+    SAMPLE_SUB,
+    steady_clock,
+    to_sec,
+    Window,
+)
+from .params import Params
 from ..config import RIG_FILE
 from ..paramfile import share_file
 from ..rig import RigParams, SimRig
 from ..spec import param
-from .common import (
-    EVENT_QOS,
-    SAMPLE_PUB,
-    SAMPLE_SUB,
-    Window,
-    diagnostics,
-    from_sec,
-    main_for,
-    steady_clock,
-    to_sec,
-)
-from .params import Params
 
 NODE_NAME = "sim"
 
@@ -118,12 +121,33 @@ class SimNode(Node):
         else:
             self._t0 = self._now_steady()
             self._k = 0
+            self._clock_offset_ns = self._clock_offset()
             self.create_timer(self.dt, self._tick, clock=self.steady)
         mode = "lockstep" if self.cfg.lockstep else f"real time at {1.0 / self.dt:.0f} Hz"
         self.get_logger().info(f"rig {rig_params.name} ({path or 'defaults'}), {mode}")
 
     def _now_steady(self) -> float:
         return self.steady.now().nanoseconds * 1e-9
+
+    def _clock_offset(self) -> int:
+        """Return the node's clock minus the steady clock, now [ns]."""
+        return self.get_clock().now().nanoseconds - self.steady.now().nanoseconds
+
+    def _state_stamp(self) -> Time:
+        """
+        Real time: the node-clock time of the rig's state, ``t0 + k dt`` on the steady clock.
+
+        The offset of the two clocks is taken at start and again only when the
+        stamp would leave ``[now - (MAX_CATCH_UP + 1) dt, now]`` (the node's
+        clock was set): a late tick does not move its sample's stamp.
+        """
+        state_ns = round((self._t0 + self._k * self.dt) * 1e9)
+        now_ns = self.get_clock().now().nanoseconds
+        lag_ns = now_ns - (self._clock_offset_ns + state_ns)
+        if not 0 <= lag_ns <= (MAX_CATCH_UP + 1) * self.dt * 1e9:
+            self._clock_offset_ns = self._clock_offset()
+        ns = max(self._clock_offset_ns + state_ns, 0)
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     def _apply_disturbance(self) -> None:
         self.rig.external_force = self.cfg.external_force
@@ -142,7 +166,7 @@ class SimNode(Node):
             stamp = self._pending
             self.pub_clock.publish(Clock(clock=stamp))
         else:
-            stamp = self.get_clock().now().to_msg()
+            stamp = self._state_stamp()
         msg = self._sample
         msg.header.stamp = stamp
         msg.position = [rig.sample()]
@@ -157,10 +181,12 @@ class SimNode(Node):
         self.steps += 1
 
     def _tick(self) -> None:
-        """Real time: advance the rig to wall time and publish one fresh sample."""
+        """Real time: advance the rig to wall time and publish one fresh sample (if it moved)."""
         self._take_params()
         now = self._now_steady()
         due = int((now - self._t0) / self.dt)
+        if due <= self._k:  # a second tick in the same period: the sample is the same
+            return
         if due - self._k > MAX_CATCH_UP:  # stalled (debugger, overload): resynchronise
             self.late += due - self._k - MAX_CATCH_UP
             self.periods += due - self._k - MAX_CATCH_UP
