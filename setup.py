@@ -62,7 +62,6 @@ setup(
     maintainer_email="dev@pma-epsmc.local",
     description="EPSMC position control of a pneumatic muscle actuator, for ROS 2 Jazzy",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "pma-epsmc = pma_epsmc.cli:main",
