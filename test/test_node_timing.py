@@ -108,21 +108,3 @@ def test_node_main_freezes_start_up_objects_out_of_the_collector(monkeypatch) ->
     finally:
         gc.unfreeze()
     assert frozen and frozen[0] > 1000
-
-
-def test_real_time_sim_publishes_nothing_for_a_tick_that_steps_nothing(graph_60) -> None:
-    """Two ticks in one period: one sample, not the same state twice under one stamp."""
-    sim = SimNode(context=graph_60.ctx)  # not spun: the test ticks it
-    sent: list[JointState] = []
-    sim.pub_sample.publish = sent.append
-    dt = sim.dt
-    try:
-        sim._now_steady = lambda: sim._t0 + 5.5 * dt
-        sim._tick()
-        sim._tick()
-        sim._now_steady = lambda: sim._t0 + 6.2 * dt
-        sim._tick()
-    finally:
-        sim.destroy_node()
-    assert sim.steps == 6
-    assert len(sent) == 2

@@ -44,15 +44,13 @@ from .params import Params
 from ..config import RIG_FILE
 from ..paramfile import share_file
 from ..rig import RigParams, SimRig
+from ..schedule import PeriodSchedule
 from ..spec import param
 
 NODE_NAME = "sim"
 
 #: Names (in order) of the values published on ``~/true_state``.
 TRUE_FIELDS = ("x", "v", "p_valve", "p_command", "t")
-
-#: Most periods one timer tick catches up; beyond that the rig's time is resynchronised.
-MAX_CATCH_UP = 20
 
 
 @dataclass(frozen=True)
@@ -99,8 +97,6 @@ class SimNode(Node):
         self.latency_us = Window()
         self.commands = 0
         self.rejected = 0
-        self.periods = 0
-        self.late = 0
         self.steps = 0
 
         self._sample = JointState(name=[self.cfg.joint_name])
@@ -111,6 +107,7 @@ class SimNode(Node):
         self.create_subscription(FluidPressure, "pressure_command", self._on_command, SAMPLE_SUB)
         self.create_timer(self.cfg.diagnostics_period, self._publish_diagnostics,
                           clock=self.steady)
+        self.schedule: Optional[PeriodSchedule] = None
         if self.cfg.lockstep:
             self.pub_clock = self.create_publisher(Clock, "/clock", SAMPLE_PUB)
             self._pending = from_sec(self.rig.t)
@@ -119,8 +116,7 @@ class SimNode(Node):
             )
             self._publish()
         else:
-            self._t0 = self._now_steady()
-            self._k = 0
+            self.schedule = PeriodSchedule(self.dt, self._now_steady())
             self._clock_offset_ns = self._clock_offset()
             self.create_timer(self.dt, self._tick, clock=self.steady)
         mode = "lockstep" if self.cfg.lockstep else f"real time at {1.0 / self.dt:.0f} Hz"
@@ -138,13 +134,13 @@ class SimNode(Node):
         Real time: the node-clock time of the rig's state, ``t0 + k dt`` on the steady clock.
 
         The offset of the two clocks is taken at start and again only when the
-        stamp would leave ``[now - (MAX_CATCH_UP + 1) dt, now]`` (the node's
+        stamp would leave ``[now - (max_catch_up + 1) dt, now]`` (the node's
         clock was set): a late tick does not move its sample's stamp.
         """
-        state_ns = round((self._t0 + self._k * self.dt) * 1e9)
+        state_ns = round(self.schedule.state_time * 1e9)
         now_ns = self.get_clock().now().nanoseconds
         lag_ns = now_ns - (self._clock_offset_ns + state_ns)
-        if not 0 <= lag_ns <= (MAX_CATCH_UP + 1) * self.dt * 1e9:
+        if not 0 <= lag_ns <= (self.schedule.max_catch_up + 1) * self.dt * 1e9:
             self._clock_offset_ns = self._clock_offset()
         ns = max(self._clock_offset_ns + state_ns, 0)
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -183,19 +179,10 @@ class SimNode(Node):
     def _tick(self) -> None:
         """Real time: advance the rig to wall time and publish one fresh sample (if it moved)."""
         self._take_params()
-        now = self._now_steady()
-        due = int((now - self._t0) / self.dt)
-        if due <= self._k:  # a second tick in the same period: the sample is the same
+        steps = self.schedule.advance(self._now_steady())
+        if not steps:  # a second tick in the same period: the sample is the same
             return
-        if due - self._k > MAX_CATCH_UP:  # stalled (debugger, overload): resynchronise
-            self.late += due - self._k - MAX_CATCH_UP
-            self.periods += due - self._k - MAX_CATCH_UP
-            self._k = due - MAX_CATCH_UP
-        while self._k < due:
-            self._k += 1
-            self.periods += 1
-            if now - (self._t0 + self._k * self.dt) > self.dt:
-                self.late += 1
+        for _ in range(steps):
             self._step()
         self._publish()
 
@@ -223,14 +210,16 @@ class SimNode(Node):
         self._publish()
 
     def _publish_diagnostics(self) -> None:
+        late, periods = (0, 0) if self.schedule is None else (
+            self.schedule.late, self.schedule.periods)
         values = {
             "mode": "lockstep" if self.cfg.lockstep else "real time",
             "sim_time_s": f"{self.rig.t:.3f}",
             "steps": str(self.steps),
             "commands": str(self.commands),
             "rejected_commands": str(self.rejected),
-            "late_periods": str(self.late),
-            "late_fraction": f"{self.late / self.periods:.5f}" if self.periods else "0",
+            "late_periods": str(late),
+            "late_fraction": f"{late / periods:.5f}" if periods else "0",
             "command_latency_p50_us": f"{self.latency_us.percentile(50):.1f}",
             "command_latency_p99_us": f"{self.latency_us.percentile(99):.1f}",
         }
