@@ -257,3 +257,9 @@ def test_psmc_is_kikuuwe_discrete_algorithm():
 def test_psmc_rejects_a_bias_outside_the_valve_range():
     with pytest.raises(ValueError):
         build("psmc", PsmcGains(p_bias=1.0))
+
+
+def test_a_vent_pressure_above_50_kpa_is_refused():
+    # p_min is what every vent commands: a parameter file must not make it a pressure.
+    with pytest.raises(ValueError, match="p_min"):
+        LoopConfig(p_min=4.5e5)

@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 import pytest
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -297,3 +298,105 @@ def test_board_timeout_while_driving_latches(make_rig):
     t = time.monotonic()
     time.sleep(0.3)
     assert vented_at(rig.events(), t) == t
+
+
+def set_param(rig, name, value):
+    """``ros2 param set`` on the driver: the SetParametersResult."""
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    return rig.call(SetParameters, f"{rig.ns}/driver/set_parameters", request).results[0]
+
+
+def driven_after(rig, t):
+    return any(e.t > t and e.event == "dac" and e.pressure > 1e4 for e in rig.events())
+
+
+# --- latched faults ---------------------------------------------------------------------
+
+
+def crash_sampling_once(rig):
+    """Make the sampling thread's next read raise, as a bug in it would."""
+    backend = rig.driver._backend
+    read = backend.read_position_voltage
+
+    def broken():
+        backend.read_position_voltage = read
+        raise RuntimeError("injected bug")
+
+    backend.read_position_voltage = broken
+
+
+#: A firmware timeout well above what the tests bound, so only the driver's own watchdog counts.
+SLOW_BOARD = dict(emulate=("--timeout-ms", "2000"), **{"serial.firmware_timeout": 2.0})
+
+
+def test_stopped_sampling_thread_latches_a_fault_reactivation_does_not_clear(make_rig):
+    rig = make_rig(**SLOW_BOARD)
+    rig.command = 2e5
+    assert rig.wait(rig.driven)
+    crash_sampling_once(rig)
+    assert rig.wait(lambda: rig.fault_status() is not None)
+    assert "sampling stopped" in rig.fault_status().message
+    rig.transition(Transition.TRANSITION_DEACTIVATE)
+    rig.transition(Transition.TRANSITION_ACTIVATE)
+    t = time.monotonic()
+    time.sleep(0.3)
+    assert not driven_after(rig, t)
+
+
+def test_reset_after_a_stopped_sampling_thread_restores_the_watchdog(make_rig):
+    rig = make_rig(command_timeout=0.05, **SLOW_BOARD)
+    rig.command = 2e5
+    assert rig.wait(rig.driven)
+    crash_sampling_once(rig)
+    assert rig.wait(lambda: rig.fault_status() is not None)
+    t = time.monotonic()
+    response = rig.call(Trigger, f"{rig.ns}/driver/reset")
+    assert response.success, response.message
+    assert rig.wait(lambda: driven_after(rig, t))
+    n = len(rig.samples)
+    assert rig.wait(lambda: len(rig.samples) > n + 20)  # sampling again
+    rig.command = None
+    t = time.monotonic()
+    assert rig.wait(lambda: vented_at(rig.events(), t) is not None)
+    assert vented_at(rig.events(), t) - t <= 0.05 + PERIOD + STALL
+
+
+def test_sensor_fault_survives_cleanup_and_configure_until_reset(make_rig):
+    rig = make_rig()
+    assert rig.wait(lambda: len(rig.samples) > 20)
+    rig.transition(Transition.TRANSITION_DEACTIVATE)
+    assert set_param(rig, "checks.x_max", -0.011).successful  # rest (x ~ 0) is now implausible
+    assert rig.wait(lambda: rig.fault_status() is not None)
+    assert "sensor: position" in rig.fault_status().message
+    assert set_param(rig, "checks.x_max", 0.07).successful
+    rig.transition(Transition.TRANSITION_CLEANUP)
+    rig.transition(Transition.TRANSITION_CONFIGURE)
+    rig.transition(Transition.TRANSITION_ACTIVATE)
+    rig.command = 2e5
+    t = time.monotonic()
+    time.sleep(0.3)
+    assert not driven_after(rig, t)
+    assert rig.call(Trigger, f"{rig.ns}/driver/reset").success
+    assert rig.wait(lambda: driven_after(rig, t))
+
+
+# --- live parameter changes -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name, value",
+    [("sensor.gain", -0.03), ("checks.x_max", 0.1), ("command_timeout", 5.0),
+     ("sensor.offset", 0.6)],
+)
+def test_calibration_and_watchdog_changes_are_refused_while_driving(make_rig, name, value):
+    rig = make_rig()
+    rig.command = 2e5
+    assert rig.wait(rig.driven)
+    old = rig.driver.get_parameter(name).value
+    result = set_param(rig, name, value)
+    assert not result.successful and result.reason
+    assert rig.driver.get_parameter(name).value == old
+    rig.command = None
+    rig.transition(Transition.TRANSITION_DEACTIVATE)
+    assert set_param(rig, name, value).successful
+    assert rig.driver.get_parameter(name).value == value

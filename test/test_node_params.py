@@ -64,9 +64,16 @@ def test_batch_with_one_invalid_value_changes_nothing(graph):
 
 
 def test_cross_field_rule_is_rejected_with_a_reason(graph):
-    [result] = graph.set_params(NODE, **{"loop.p_min": 6.0e5})
+    [result] = graph.set_params(NODE, **{"loop.p_max": 4.0e3})  # below p_min
     assert not result.successful
     assert "p_min" in result.reason
+
+
+def test_vent_pressure_cannot_be_changed_live(graph):
+    # loop.p_min is what a vent (e-stop, sensor timeout) commands: fixed at start-up.
+    [result] = graph.set_params(NODE, **{"loop.p_min": 1.0e4})
+    assert not result.successful
+    assert graph.get_params(NODE, "loop.p_min") == {"loop.p_min": 5.0e3}
 
 
 def test_read_only_parameter_is_rejected(graph):

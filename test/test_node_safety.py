@@ -8,6 +8,7 @@ shared, loaded machine that stalls whole processes now and then.
 """
 
 import pytest
+from rclpy.time import Time
 from rosharness import Feed, Graph, settle, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
@@ -93,6 +94,20 @@ def test_samples_resuming_end_the_sensor_fault(graph):
     wait_for(lambda: len(states) > n, "the law running again")
 
 
+def test_a_sample_queued_before_the_fault_does_not_end_it(graph):
+    """After the timeout vent, a sample stamped before the fault is rejected, not resumed on."""
+    _, feed, commands, _ = start(graph)
+    last = feed.stop()
+    graph.wait_diag(NODE, lambda d: d["mode"] == "timeout", "the sensor fault")
+    old = JointState(name=["muscle"], position=[feed.position])  # newer than the last one
+    old.header.stamp = Time(seconds=last + 0.001).to_msg()
+    feed.pub.publish(old)
+    graph.wait_diag(NODE, lambda d: d.get("rejected: sample older than the sensor fault") == "1",
+                    "the old sample rejected")
+    assert graph.diag(NODE)["mode"] == "timeout"
+    assert commands[-1].fluid_pressure == P_MIN
+
+
 def test_reset_after_timeout_keeps_the_fault_latched_until_reset(graph):
     _, feed, commands, states = start(graph, **{"safety.reset_after_timeout": True})
     feed.stop()
@@ -121,6 +136,27 @@ def test_estop_vents_at_once(graph):
     after = [m.fluid_pressure for m in commands[n:]]
     vent = after.index(P_MIN)
     assert after[vent:] == [P_MIN] * (len(after) - vent)  # no ramp: p_min from the first
+
+
+def test_resent_sample_after_an_estop_is_answered_with_the_vent(graph):
+    """A resend of the last sample (same stamp) must not bring back the pre-e-stop command."""
+    _, feed, commands, _ = start(graph)
+    push_reference(graph, 0.02)
+    wait_pressure_above(commands, 2 * P_MIN)
+    last = feed.stop()
+    estop = graph.publisher(Bool, "estop")
+    graph.wait_matched(estop, "estop")
+    estop.publish(Bool(data=True))
+    wait_for(lambda: commands[-1].fluid_pressure == P_MIN, "the vent")
+    n = len(commands)
+    resend = JointState(name=["muscle"], position=[feed.position])
+    resend.header.stamp.sec = int(last)
+    resend.header.stamp.nanosec = round((last - int(last)) * 1e9)
+    feed.pub.publish(resend)
+    wait_for(lambda: any(stamp_of(m) == stamp_of(resend) for m in commands[n:]),
+             "the answer to the resent sample")
+    answers = [m for m in commands[n:] if stamp_of(m) == stamp_of(resend)]
+    assert all(m.fluid_pressure == P_MIN for m in answers)
 
 
 def test_estop_stays_latched_until_reset(graph):

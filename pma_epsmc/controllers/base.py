@@ -29,7 +29,10 @@ ANTI_WINDUP = ("none", "conditional", "back_calculation")
 class LoopConfig:
     """What every law shares: output range, velocity estimator, bumpless transfer."""
 
-    p_min: float = param(5.0e3, 0.0, 1.0e6, "lowest pressure command (valve minimum)", "Pa")
+    p_min: float = param(
+        5.0e3, 0.0, 5.0e4, "lowest pressure command: the valve minimum, and what a vent commands",
+        "Pa", read_only=True,
+    )
     p_max: float = param(5.0e5, 0.0, 1.0e6, "highest pressure command (valve maximum)", "Pa")
     velocity_bandwidth_hz: float = param(
         25.0, 0.1, 400.0, "bandwidth of the velocity observer on the position samples", "Hz"

@@ -196,7 +196,8 @@ class ControllerNode(Node):
         self.compute_us = Window()
         self.stamp_to_publish_us = Window()
         self._t_last: Optional[float] = None
-        self._last_stamp = None
+        #: ROS time the watchdog found the stream silent; older samples cannot end the fault.
+        self._fault_stamp: Optional[float] = None
         self._answer = FluidPressure()
         self._answer.header.frame_id = self.cfg.joint_name
         self._state = JointState(name=list(STATE_FIELDS))
@@ -311,6 +312,11 @@ class ControllerNode(Node):
         if reason:
             self._reject(reason)
             return
+        if self._fault_stamp is not None:
+            if stamp <= self._fault_stamp:  # queued before the fault: not the stream resuming
+                self._reject("sample older than the sensor fault")
+                return
+            self._fault_stamp = None
         changed = self.params.take()
         if changed:
             self._apply(changed, stamp, y)
@@ -455,6 +461,8 @@ class ControllerNode(Node):
 
     def _on_watchdog(self) -> None:
         mode = self.sup.check(self._now())
+        if mode == TIMEOUT and self._fault_stamp is None:
+            self._fault_stamp = self.get_clock().now().nanoseconds * 1e-9
         if mode in (TIMEOUT, ESTOP):
             self._publish_safe()
 
@@ -465,6 +473,8 @@ class ControllerNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.cfg.joint_name
         msg.fluid_pressure = self.sup.command(now, None, None, self.safety.sensor_timeout)
+        # A resend of the last sample must get the vent, not the command from before it.
+        self._answer.fluid_pressure = msg.fluid_pressure
         self.pub_command.publish(msg)
 
     def _publish_state(self, sample: JointState, ref: RefSample, command: float) -> None:

@@ -18,10 +18,18 @@ stamp, are dropped (counted on the diagnostics) and so do not feed the watchdog.
 The valve is vented, and the reason reported on ``/diagnostics``, when the
 node is not active, when no fresh command came for ``command_timeout``, on a
 latched ``estop`` (std_msgs/Bool true), on an implausible sensor sample, on
-any backend error, and on shutdown or SIGINT/SIGTERM.  Faults and e-stops
-latch until ``~/reset`` (std_srvs/Trigger; reopens a failed backend); the one
-exception is the serial board's own command timeout before any command was
-driven since activation, after which the valve is re-armed (still vented).
+any backend error, when the sampling thread stops (a bug), and on shutdown
+or SIGINT/SIGTERM.  Faults and e-stops latch until ``~/reset`` (std_srvs/Trigger;
+reopens a failed backend and restarts a stopped sampling thread); neither a
+lifecycle transition nor a new *configure* clears them.  The one exception is
+the serial board's own command timeout before any command was driven since
+activation, after which the valve is re-armed (still vented).  The valve is
+armed and written only while the sampling thread (which runs the watchdog and
+the sensor checks) is alive.
+
+Calibration and watchdog parameters (``sensor.gain``, ``checks.*``,
+``command_timeout``) can be changed only while the node is not active;
+``sensor.offset`` (what ``~/zero`` sets) only while the valve is vented.
 ``~/zero`` (Trigger) sets x = 0 at the current, vented position and persists
 it to ``zero_file``, reloaded at configure.
 
@@ -78,7 +86,7 @@ class DriverNode(LifecycleNode):
         super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
         self.params = Params(self)
         self.cfg: DriverParams = self.params.declare("", DriverParams(), key="driver")
-        self.params.start()
+        self._accepted = self.cfg  # the last accepted parameters (self.cfg lags until taken)
         self.steady = steady_clock()
         self._lock = threading.RLock()
         self._backend: Optional[Backend] = None
@@ -105,6 +113,7 @@ class DriverNode(LifecycleNode):
         self.intervals = Window()
         self.latency = Window()
         self._t_sample: Optional[float] = None
+        self.params.start(self._check_params)
 
         self._msg = JointState(name=[self.cfg.joint_name])
         self.pub_state = self.create_lifecycle_publisher(JointState, "joint_state", SAMPLE_PUB)
@@ -134,7 +143,6 @@ class DriverNode(LifecycleNode):
         except (BackendError, ValueError, OSError) as exc:
             self._set_fault(f"configure: {exc}")
             return TransitionCallbackReturn.FAILURE
-        self.fault = ""
         self.state = "inactive"
         return TransitionCallbackReturn.SUCCESS
 
@@ -221,9 +229,15 @@ class DriverNode(LifecycleNode):
             except BackendError as exc:
                 self.get_logger().error(f"closing {backend.name}: {exc}")
 
+    def _sampling(self) -> bool:
+        """Whether the sampling thread (watchdog, sensor checks) is alive."""
+        thread = self._thread
+        return thread is not None and thread.is_alive()
+
     def _arm(self) -> None:
         """Enable the valve output if nothing forbids it (lock held)."""
-        if self._active and not self._estop and not self.fault and self._backend is not None:
+        if (self._active and not self._estop and not self.fault and self._backend is not None
+                and self._sampling()):
             try:
                 self._backend.enable()
                 self._armed = True
@@ -291,9 +305,12 @@ class DriverNode(LifecycleNode):
                 return
             except Exception as exc:  # a bug or a dead context: vent, never leave it driven
                 with self._lock:
-                    self._disarm()
-                if self.context.ok():  # else SIGINT/SIGTERM shut the context down mid-sample
-                    self.get_logger().error(f"sampling stopped: {exc!r}")
+                    self._backend_failed = True  # ~/reset reopens, restarting sampling
+                    if not self.context.ok():  # SIGINT/SIGTERM shut the context down
+                        self.fault = self.fault or f"sampling stopped: {exc!r}"
+                        self._disarm()
+                        return
+                self._set_fault(f"sampling stopped: {exc!r}")
                 return
 
     def _rearm_after(self, exc: BoardTimeout) -> bool:
@@ -354,6 +371,28 @@ class DriverNode(LifecycleNode):
                 if self._readings.maxlen != cfg.zero_samples:
                     self._readings = collections.deque(self._readings, maxlen=cfg.zero_samples)
 
+    def _check_params(self, candidate: dict[str, Any]) -> None:
+        """
+        Reject live calibration and watchdog changes while they could act on a driven valve.
+
+        ``sensor.gain``, ``checks.*`` and ``command_timeout`` (a sign flip of
+        the gain is positive feedback) only while the node is not active;
+        ``sensor.offset`` (``~/zero``) only while the valve is vented.
+        """
+        new, old = candidate["driver"], self._accepted
+        with self._lock:
+            active = self._active
+            vented = self.vent_reason(self._now()) != ""
+        if active and (new.sensor.gain != old.sensor.gain or new.checks != old.checks
+                       or new.command_timeout != old.command_timeout):
+            raise ValueError(
+                "sensor.gain, checks.* and command_timeout change only while the driver is "
+                "not active (deactivate first)"
+            )
+        if not vented and new.sensor.offset != old.sensor.offset:
+            raise ValueError("sensor.offset changes only while the valve is vented (~/zero)")
+        self._accepted = new
+
     def vent_reason(self, now: float) -> str:
         """Why the valve is vented now, or "" while it is driven."""
         if self.fault:
@@ -371,6 +410,8 @@ class DriverNode(LifecycleNode):
     def _drive(self, now: float) -> None:
         """Write the valve for ``now`` (lock held): the command, or vent if anything forbids."""
         if not self._armed or self._valve is None or self._backend is None:
+            return
+        if not self._sampling():  # no watchdog: never write (the loop's own failure vents)
             return
         reason = self.vent_reason(now)
         if reason == TIMEOUT and not self._timed_out:
@@ -429,8 +470,9 @@ class DriverNode(LifecycleNode):
         self.publish_diagnostics()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
-        """Clear the e-stop and fault latches; reopen a failed backend."""
-        if self._backend_failed and self.state in ("inactive", "active"):
+        """Clear the e-stop and fault latches; reopen a failed backend or stopped sampling."""
+        stopped = self._backend_failed or not self._sampling()
+        if stopped and self.state in ("inactive", "active"):
             self.release()
             try:
                 self._open()
