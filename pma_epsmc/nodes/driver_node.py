@@ -47,7 +47,7 @@ import threading
 import time
 from typing import Any, Optional, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -58,7 +58,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from .common import EVENT_QOS, SAMPLE_PUB, SAMPLE_SUB, steady_clock, to_sec, Window
+from .common import diagnostics, EVENT_QOS, SAMPLE_PUB, SAMPLE_SUB, steady_clock, to_sec, Window
 from .params import Params
 from ..driver.backend import Backend, BackendError
 from ..driver.chain import load_zero, save_zero, SensorChain, ValveChain
@@ -556,16 +556,9 @@ class DriverNode(LifecycleNode):
         message = f"vented: {reason}" if reason else "driving the valve"
         if self.fault:
             message = f"vented: {self.fault}"
-        status = DiagnosticStatus(
-            level=level,
-            name=f"{self.get_fully_qualified_name()}: driver",
-            message=message,
-            hardware_id=self.cfg.joint_name,
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        self.pub_diag.publish(
+            diagnostics(self, "driver", level, message, self.cfg.joint_name, values)
         )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
 
 
 def _jitter(intervals: Window, period: float, q: float) -> float:
