@@ -3,19 +3,23 @@ A 2-joint leg over DDS: ``multi_sim`` and ``multi_controller`` processes on conf
 
 Both processes run under ``/left_leg`` (as a launch file's ``namespace`` puts
 them) on ROS domain :data:`DOMAIN`; the probe (rosharness) reads the graph,
-the parameters of each joint's node, ``/diagnostics`` and each sim's true
-state, and streams a set-point to each joint.
+the parameters of each joint's node, ``/diagnostics``, each sim's true
+state and each law's set-point, and streams a set-point to each joint.
 """
 
 import signal
 import subprocess
+import time
 
+from builtin_interfaces.msg import Duration
 import pytest
 from rosharness import Graph, wait_for
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from pma_epsmc.driver.emulator import cli_process
+from pma_epsmc.nodes.common import from_sec
+from pma_epsmc.nodes.controller_node import STATE_FIELDS
 from pma_epsmc.nodes.sim_node import TRUE_FIELDS
 from pma_epsmc.params.files import load_param_file, SOURCE_ROOT
 
@@ -26,6 +30,18 @@ NS = "/left_leg"
 JOINTS = ("hip", "knee")
 #: A set-point per joint [rad], and where its muscle then is [m] (angle * pulley radius).
 SETPOINTS = {"hip": 0.5, "knee": 1.0}
+#: How often the probe sends each set-point [s]: ``reference`` is a stream (below).
+STREAM_PERIOD = 0.01
+#: The speed [rad/s] at which the streamed set-point moves from rest at 0 to SETPOINTS
+#: (the knee: 12.5 mm/s of the muscle, 2 s).  Not a step: the stream's observer overshoots
+#: a 25 mm position-only step by 20 % and the shipped law answers with up to 433 kPa
+#: (offline, no delay); with a loaded machine's delays (5 ms command latency p99, a quarter
+#: of the sim's periods late) it swung between p_min and p_max and the oscillation detector
+#: vented (1 in 10 runs with one core busy), as it must on a limit cycle.  On this ramp the
+#: command stays below 240 kPa (offline).
+RAMP_SPEED = 0.5
+#: The controllers publish ``~/state`` every this many samples (50 Hz: for failure reports).
+STATE_DECIMATION = 20
 STOP_TIMEOUT = 10.0
 
 
@@ -37,7 +53,8 @@ def file_params(joint, node):
 def start(name, log):
     """Start ``pma-epsmc run NAME`` on the leg's file, under NS, on DOMAIN; output to ``log``."""
     return cli_process("run", name, "--ros-args", "-r", f"__ns:={NS}", "--params-file",
-                       str(LEG), "-p", "diagnostics_period:=0.1",
+                       str(LEG), "-p", "diagnostics_period:=0.1", "-p",
+                       f"state_decimation:={STATE_DECIMATION}",
                        env={"ROS_DOMAIN_ID": str(DOMAIN)}, stdout=log,
                        stderr=subprocess.STDOUT)
 
@@ -47,7 +64,22 @@ def leg(tmp_path_factory):
     graph = Graph(DOMAIN)
     graph.truth = {j: graph.collect(JointState, f"{NS}/{j}/sim/true_state") for j in JOINTS}
     graph.samples = {j: graph.collect(JointState, f"{NS}/{j}/joint_state") for j in JOINTS}
-    logs = tmp_path_factory.mktemp("leg")
+    graph.states = {j: graph.collect(JointState, f"{NS}/{j}/controller/state") for j in JOINTS}
+    # ``reference`` is a stream (best effort, keep last 1: docs/ros-interface.md), so the probe
+    # sends each joint's set-point every STREAM_PERIOD, as a source does: one message alone
+    # may be lost (the probe's publisher matches the controller's process before that
+    # process matches it: 3 in 10 runs with one core busy lost one so, the joint never moved)
+    graph.setpoints = {}  # joint -> (set-point, monotonic time its ramp started)
+    pubs = {j: graph.publisher(JointTrajectoryPoint, f"{NS}/{j}/reference") for j in JOINTS}
+
+    def send():
+        for j, (q, t0) in list(graph.setpoints.items()):
+            t = time.monotonic() - t0
+            x, v = (RAMP_SPEED * t, RAMP_SPEED) if RAMP_SPEED * t < q else (q, 0.0)
+            pubs[j].publish(JointTrajectoryPoint(positions=[x], velocities=[v],
+                                                 time_from_start=from_sec(t, Duration)))
+    graph.probe.create_timer(STREAM_PERIOD, send)
+    logs = graph.logs = tmp_path_factory.mktemp("leg")
     procs = []
     try:
         for name in ("multi_sim", "multi_controller"):
@@ -64,6 +96,24 @@ def leg(tmp_path_factory):
                 proc.kill()
                 proc.wait()
         graph.close()
+
+
+def what_happened(leg, joint, start):
+    """Why a joint missed its set-point: its true states since ``start``, diagnostics, logs."""
+    states = leg.truth[joint][start:]
+    rows = [f"{TRUE_FIELDS}"] + [
+        ", ".join(f"{v:.6g}" for v in m.position) for m in states[::max(len(states) // 40, 1)]
+    ]
+    if states:
+        rows.append(", ".join(f"{v:.6g}" for v in states[-1].position))
+    laws = leg.states[joint]
+    rows.append(f"the law's set-point xd [m] and command [Pa], every {STATE_DECIMATION} samples:")
+    rows += [f"{m.position[STATE_FIELDS.index('xd')]:.6g}, "
+             f"{m.position[STATE_FIELDS.index('command')]:.6g}" for m in laws[-40:]]
+    diags = [f"{node}: {leg.diag(f'{NS}/{joint}/{node}')}" for node in ("controller", "sim")]
+    logs = [f"--- {log.name}\n{log.read_text(errors='replace')[-4000:]}"
+            for log in sorted(leg.logs.iterdir())]
+    return "\n".join([f"true states of {joint} since the set-point:", *rows, *diags, *logs])
 
 
 def test_each_joint_is_a_node_in_its_namespace(leg):
@@ -91,16 +141,23 @@ def test_both_joints_run_and_each_follows_its_own_setpoint(leg, joint):
     leg.wait_diag(fqn, lambda d: d["mode"] == "running" and int(d["samples"]) > 500,
                   f"{joint}: the law running on samples")
     name = file_params(joint, "sim")["joint_name"]
-    assert list(leg.samples[joint][-1].name) == [name]
-    pub = leg.publisher(JointTrajectoryPoint, f"{NS}/{joint}/reference")
-    leg.wait_matched(pub, f"{joint}/reference")
+    # the controller's status says nothing of the probe's own subscription: wait for it too
+    samples = wait_for(lambda: leg.samples[joint], f"{joint}: a sample on the probe")
+    assert list(samples[-1].name) == [name]
     q = SETPOINTS[joint]
-    pub.publish(JointTrajectoryPoint(positions=[q]))
+    leg.setpoints[joint] = (q, time.monotonic())
     x = q * file_params(joint, "sim")["joint"]["radius"]
     truth = leg.truth[joint]
     at = TRUE_FIELDS.index("x")
-    wait_for(lambda: truth and abs(truth[-1].position[at] - x) < 1e-3,
-             f"{joint} at its set-point ({q} rad, muscle at {x * 1e3:.1f} mm)")
+    start = len(truth)
+    # The ramp takes q / RAMP_SPEED (2 s for the knee; safety.v_max is 32 times that speed
+    # or more, so the motion limiter passes it unchanged) and the law follows it within 1 mm
+    # from 1.92 s on (offline): wait_for's 20 s leaves 18 s for a loaded machine.
+    try:
+        wait_for(lambda: truth and abs(truth[-1].position[at] - x) < 1e-3,
+                 f"{joint} at its set-point ({q} rad, muscle at {x * 1e3:.1f} mm)")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\n{what_happened(leg, joint, start)}") from None
 
 
 def test_a_joint_named_twice_is_refused_with_exit_code_2():
