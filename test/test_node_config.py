@@ -4,7 +4,6 @@ from pathlib import Path
 
 import pytest
 from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
-from rosharness import Graph
 
 from pma_epsmc.nodes import defaults
 from pma_epsmc.nodes.controller_node import ControllerNode
@@ -26,13 +25,6 @@ def declared(node):
             for k, v in ros_values(prefix, obj).items()}
 
 
-@pytest.fixture(scope="module")
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
-
-
 @pytest.mark.parametrize("node", defaults.FILES)
 def test_committed_file_equals_the_generated_one(node):
     assert (ROOT / defaults.FILES[node]).read_text(encoding="utf-8") == defaults.render(node)
@@ -49,12 +41,12 @@ def test_file_parses_with_rclpy_to_the_declared_defaults_and_types(node):
 
 
 @pytest.mark.parametrize("node", defaults.FILES)
-def test_node_started_with_the_file_has_the_declared_defaults(graph, node):
+def test_node_started_with_the_file_has_the_declared_defaults(module_graph, node):
     path = str(ROOT / defaults.FILES[node])
-    started = graph.start(NODES[node], namespace=f"/{node}_file",
-                          args=["--ros-args", "--params-file", path])
+    started = module_graph.start(NODES[node], namespace=f"/{node}_file",
+                                 args=["--ros-args", "--params-file", path])
     expected = declared(node)
-    got = graph.get_params(started.get_fully_qualified_name(), *expected)
+    got = module_graph.get_params(started.get_fully_qualified_name(), *expected)
     assert got == expected
 
 

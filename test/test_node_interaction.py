@@ -9,7 +9,7 @@ weight it asks for (the shipped model's, 0 N at rest at p_min there) soon passes
 """
 
 import pytest
-from rosharness import Feed, Graph, settle, wait_for
+from rosharness import Feed, settle, wait_for
 from sensor_msgs.msg import FluidPressure
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -24,13 +24,6 @@ TAU_MAX = 100.0  # N
 MODEL = load_model()
 #: The command whose tension is TAU_MAX at rest at 0 m: the top of the torque band.
 P_LIMIT = (TAU_MAX + MODEL.M * MODEL.g - MODEL.F0) / MODEL.F1
-
-
-@pytest.fixture
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
 
 
 def pushed(graph, reaction):

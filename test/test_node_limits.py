@@ -10,7 +10,7 @@ own, so delivery delays on a loaded machine only widen them.
 
 import pytest
 from rclpy.time import Time
-from rosharness import Feed, Graph, stamp_of, wait_for
+from rosharness import Feed, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
@@ -20,13 +20,6 @@ DOMAIN = 41
 NODE = "/controller"
 PERIOD = 0.002  # the probe's sample period
 P_MIN = 5.0e3
-
-
-@pytest.fixture
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
 
 
 def start(graph, **params):

@@ -10,7 +10,7 @@ import math
 
 from builtin_interfaces.msg import Duration
 import pytest
-from rosharness import Feed, Graph, settle, stamp_of, wait_for
+from rosharness import Feed, settle, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -28,13 +28,6 @@ DOMAIN = 83
 PAIR = {"pair.enabled": True}
 NODE = "/controller"
 P_MIN = 5.0e3
-
-
-@pytest.fixture
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
 
 
 def _true(msg, field):

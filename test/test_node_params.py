@@ -7,7 +7,7 @@ a lockstep loop of its own under ``/sw`` tracking the paper's reference.
 
 import numpy as np
 import pytest
-from rosharness import Feed, Graph, stamp_of, wait_for
+from rosharness import Feed, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from test_node_loop import paper_trajectory, WHOLE_RUN
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -21,14 +21,13 @@ NODE = "/controller"
 
 
 @pytest.fixture(scope="module")
-def graph():
-    g = Graph(DOMAIN)
+def graph(module_graph):
+    g = module_graph
     g.commands = g.collect(FluidPressure, "pressure_command", depth=10000)
     g.start(ControllerNode, diagnostics_period=0.05, **{"safety.sensor_timeout": 10.0})
     g.feed = Feed(g, 0.0, 0.005)
     wait_for(lambda: len(g.commands) > 5, "samples answered")
-    yield g
-    g.close()
+    return g
 
 
 def test_valid_batch_is_accepted_and_read_back(graph):

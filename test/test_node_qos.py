@@ -6,7 +6,7 @@ Default QoS is reliable, keep last 10, volatile.
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-from rosharness import Graph, wait_for
+from rosharness import wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -35,13 +35,12 @@ OUTPUTS = [
 
 
 @pytest.fixture(scope="module")
-def graph():
-    g = Graph(DOMAIN)
+def graph(module_graph):
+    g = module_graph
     g.start(ControllerNode, diagnostics_period=0.05)
     g.start(SimNode)
     g.start(ReferenceNode)
-    yield g
-    g.close()
+    return g
 
 
 @pytest.mark.parametrize("msg_type, topic", INPUTS, ids=[t for _, t in INPUTS])

@@ -15,9 +15,8 @@ building the message there would stall the controller too.
 import time
 
 from builtin_interfaces.msg import Duration
-import pytest
 from rclpy.serialization import serialize_message
-from rosharness import Feed, Graph, settle, stamp_of, wait_for
+from rosharness import Feed, settle, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -32,13 +31,6 @@ CFG = SafetyConfig()
 LIMIT = CFG.max_trajectory_points
 #: Rounding of the node's float arithmetic on stamps and positions.
 TOL = 1e-9
-
-
-@pytest.fixture
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
 
 
 #: Where the probe holds the joint (and so the stream's set-point).

@@ -10,7 +10,7 @@ shared, loaded machine that stalls whole processes now and then.
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.time import Time
-from rosharness import Feed, Graph, settle, stamp_of, wait_for
+from rosharness import Feed, settle, stamp_of, wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
@@ -25,13 +25,6 @@ PERIOD = 0.002  # the probe's sample period
 TIMEOUT = 0.1  # safety.sensor_timeout in these tests
 STALL = 0.3
 NODE = "/controller"
-
-
-@pytest.fixture
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
 
 
 def start(graph, y=0.0, **params):
@@ -336,3 +329,4 @@ def test_a_reference_callback_first_answers_the_sample_waiting(graph, unspun):
         node._on_point(JointTrajectoryPoint(positions=[0.01]))
         return any(stamp_of(m) == t for m in sent)
     wait_for(answered, "the waiting sample answered from a reference's callback")
+

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rosharness import Graph, wait_for
+from rosharness import wait_for
 from sensor_msgs.msg import JointState
 
 from pma_epsmc import cli
@@ -215,37 +215,30 @@ def test_identify_runs_on_the_toy(tmp_path, toy_file):
 # --- the sim node over DDS --------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
-
-
-def test_sim_node_starts_with_a_toy_rig_file_and_publishes(graph, toy_file):
-    samples = graph.collect(JointState, "/toy/joint_state")
-    node = graph.start(SimNode, namespace="/toy", rig_file=str(toy_file))
+def test_sim_node_starts_with_a_toy_rig_file_and_publishes(module_graph, toy_file):
+    samples = module_graph.collect(JointState, "/toy/joint_state")
+    node = module_graph.start(SimNode, namespace="/toy", rig_file=str(toy_file))
     wait_for(lambda: samples, "a joint_state sample")
     assert node.rig.params.plant == ToyParams(friction=1.5)
-    got = graph.get_params("/toy/sim", "plant.kind", "plant.friction")
+    got = module_graph.get_params("/toy/sim", "plant.kind", "plant.friction")
     assert got == {"plant.kind": "toy", "plant.friction": 1.5}
 
 
-def test_sim_node_runs_the_shipped_v2_rig_file(graph):
-    samples = graph.collect(JointState, "/v2/joint_state")
-    node = graph.start(SimNode, namespace="/v2", rig_file=str(V2_FILE))
+def test_sim_node_runs_the_shipped_v2_rig_file(module_graph):
+    samples = module_graph.collect(JointState, "/v2/joint_state")
+    node = module_graph.start(SimNode, namespace="/v2", rig_file=str(V2_FILE))
     wait_for(lambda: samples, "a joint_state sample")
     assert node.rig.params == RigParams.load(V2_FILE)
-    got = graph.get_params("/v2/sim", "plant.kind", "plant.hysteresis_width")
+    got = module_graph.get_params("/v2/sim", "plant.kind", "plant.hysteresis_width")
     assert got == {"plant.kind": "hysteretic", "plant.hysteresis_width": 35e3}
 
 
-def test_sim_node_kind_override_starts_from_that_kinds_defaults(graph):
-    node = graph.start(SimNode, namespace="/override", **{"plant.kind": "toy"})
+def test_sim_node_kind_override_starts_from_that_kinds_defaults(module_graph):
+    node = module_graph.start(SimNode, namespace="/override", **{"plant.kind": "toy"})
     assert node.rig.params.plant_kind == "toy" and node.rig.params.plant == ToyParams()
 
 
-def test_sim_node_refuses_an_unknown_kind(graph):
+def test_sim_node_refuses_an_unknown_kind(module_graph):
     with pytest.raises(ValueError, match="known kinds: serres2009, hysteretic, toy"):
-        SimNode(context=graph.ctx, namespace="/unknown",
+        SimNode(context=module_graph.ctx, namespace="/unknown",
                 parameter_overrides=[Parameter("plant.kind", value="nope")])

@@ -12,7 +12,7 @@ import json
 import math
 
 import pytest
-from rosharness import Feed, Graph, wait_for
+from rosharness import Feed, wait_for
 from sensor_msgs.msg import FluidPressure
 
 from pma_epsmc import cli
@@ -133,15 +133,14 @@ def test_tune_searches_the_space_the_law_declares(toy, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def graph(toy):
-    g = Graph(DOMAIN)
+def graph(toy, module_graph):
+    g = module_graph
     g.commands = g.collect(FluidPressure, "pressure_command", depth=10000)
     g.start(ControllerNode, controller="toy", diagnostics_period=0.05,
             **{"safety.sensor_timeout": 10.0})
     g.feed = Feed(g, 0.0, 0.005)
     wait_for(lambda: len(g.commands) > 5, "samples answered")
-    yield g
-    g.close()
+    return g
 
 
 def test_node_declares_the_new_law_gains(graph):
