@@ -330,3 +330,27 @@ def test_a_reference_callback_first_answers_the_sample_waiting(graph, unspun):
         return any(stamp_of(m) == t for m in sent)
     wait_for(answered, "the waiting sample answered from a reference's callback")
 
+
+def test_holding_a_stale_reference_counts_no_rejection_for_a_reference_within_the_limits(graph):
+    """
+    The reference watchdog's hold takes the sample's reference once, not twice.
+
+    A set-point within the limits, on hand-set sim time 1 ms apart: each
+    sample's reference passes the checks and the motion limiter unchanged,
+    so no sample, the hold's included, counts a rejection.
+    """
+    node = ControllerNode(context=graph.ctx, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("reference_timeout", value=0.05),
+        Parameter("safety.sensor_timeout", value=10.0)])
+    node.pub_commands[0].publish = lambda msg: None
+    node.get_clock().set_ros_time_override(Time(seconds=T0))
+    node._on_point(JointTrajectoryPoint(positions=[0.01]))
+    try:
+        for k in range(100):  # 0.1 s: the reference goes stale at 0.05 s
+            t = T0 + k * 0.001
+            node.get_clock().set_ros_time_override(Time(seconds=t))
+            node._on_sample(sample_at(t, 0.0))
+        assert node.ref_watch.timeouts == 1
+        assert node.rejected == {}
+    finally:
+        node.destroy_node()

@@ -338,9 +338,9 @@ class ControllerNode(Node):
         u_law = None
         ref = None
         if self.sup.mode(now) == SafetyMode.RUNNING:
-            if self.ref_watch.check(now_ros, self.cfg.reference_timeout):
-                self._hold_reference(stamp)
-            ref = self.joint.reference_to_muscle(self._reference(stamp))
+            stale = self.ref_watch.check(now_ros, self.cfg.reference_timeout)
+            held = self._hold_reference(stamp) if stale else self._reference(stamp)
+            ref = self.joint.reference_to_muscle(held)
             u_law = ctrl.update(stamp, x, ref, v_x)
         u = self._shape(now, u_law, y, x)
         for answer in self._answers:
@@ -435,14 +435,20 @@ class ControllerNode(Node):
             self._reject("reference motion limited")
         return out
 
-    def _hold_reference(self, t: float) -> None:
-        """Hold the set-point at rest where it is at ``t`` (the reference watchdog fired)."""
-        held = self._reference(t).x
+    def _hold_reference(self, t: float) -> RefSample:
+        """
+        Hold the set-point at rest where it is at ``t`` (the reference watchdog fired).
+
+        Return the set-point at ``t`` (:meth:`_reference`, taken once: its
+        checks count once); the stream holds at its position from then on.
+        """
+        ref = self._reference(t)
         self.trajectory = None
-        self.stream.reset(held)
+        self.stream.reset(ref.x)
         self.get_logger().warning(
-            f"no reference for {self.cfg.reference_timeout:g} s: holding at {held:g}"
+            f"no reference for {self.cfg.reference_timeout:g} s: holding at {ref.x:g}"
         )
+        return ref
 
     def _control_first(self) -> None:
         """
