@@ -88,13 +88,20 @@ class StepBackend(Backend):
 
 
 class Rig:
-    """The driver node on step backends and a fake clock, and a probe, on domain DOMAIN."""
+    """
+    The driver node on step backends and a fake clock, and a probe, on domain ``domain``.
 
-    def __init__(self, **params) -> None:
+    Each backend is a ``backend_cls``; the probe publishes the commands on
+    ``topics`` (one per valve channel, :meth:`command`'s ``channel``).
+    """
+
+    def __init__(self, domain: int = DOMAIN, backend_cls: type = StepBackend,
+                 topics: tuple[str, ...] = ("pressure_command",), **params) -> None:
         self.t = 0.0
         self.backends: list[StepBackend] = []
+        self._backend_cls = backend_cls
         self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN)
+        rclpy.init(context=self.ctx, domain_id=domain)
         self.ns = next(_NAMESPACES)
         values = dict(autostart=True, command_timeout=COMMAND_TIMEOUT, zero_file="", **params)
         self.driver = DriverNode(
@@ -103,7 +110,7 @@ class Rig:
             parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
         )
         self.probe = rclpy.create_node("probe", context=self.ctx, namespace=self.ns)
-        self.pub = self.probe.create_publisher(FluidPressure, "pressure_command", 10)
+        self.pubs = [self.probe.create_publisher(FluidPressure, t, 10) for t in topics]
         self.statuses: list[DiagnosticStatus] = []
         self.probe.create_subscription(
             DiagnosticArray, "/diagnostics", lambda m: self.statuses.extend(m.status), 100
@@ -119,7 +126,7 @@ class Rig:
         self._sensor = itertools.count()
 
     def _backend(self, cfg) -> StepBackend:
-        self.backends.append(StepBackend())
+        self.backends.append(self._backend_cls())
         return self.backends[-1]
 
     @property
@@ -144,16 +151,17 @@ class Rig:
         counts = self.driver.counts
         return counts["commands"] + counts["commands_rejected"] + counts["commands_stale"]
 
-    def command(self, p: float, written: bool = True) -> None:
+    def command(self, p: float, written: bool = True, channel: int = 0) -> None:
         """
-        Publish a pressure command, unstamped (no age); wait until the node took it.
+        Publish a pressure command on ``channel``, unstamped (no age); wait until the node took it.
 
         And, if ``written``, until the valve write it makes (the node counts a
         command before it writes it).
         """
-        wait_for(lambda: self.pub.get_subscription_count() > 0, "pressure_command matched")
+        pub = self.pubs[channel]
+        wait_for(lambda: pub.get_subscription_count() > 0, "pressure_command matched")
         n, events = self.handled(), len(self.backend.events)
-        self.pub.publish(FluidPressure(fluid_pressure=p))
+        pub.publish(FluidPressure(fluid_pressure=p))
         wait_for(lambda: self.handled() > n and (not written or len(self.backend.events) > events),
                  "command handled")
 

@@ -5,24 +5,15 @@ The supervisor on a fake clock, then the node on a two-channel step backend
 (test_driver_lockstep.py's, fed by the test) over DDS, domain 85.
 """
 
-import os
-import threading
-
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from rosharness import wait_for
-from sensor_msgs.msg import FluidPressure
 from std_msgs.msg import Bool
-from test_driver_lockstep import COMMAND_TIMEOUT, REST_V, SCALE, StepBackend, VENT_V
+from test_driver_lockstep import COMMAND_TIMEOUT, Rig, SCALE, StepBackend, VENT_V
 
 from pma_epsmc.control.safety import SafetyMode
-from pma_epsmc.driver.backend import BackendError
 from pma_epsmc.driver.chain import ValveLimits
 from pma_epsmc.driver.supervisor import DriverSupervisor
-from pma_epsmc.nodes.common import PAIR_COMMANDS, spin_until
-from pma_epsmc.nodes.driver_node import DriverNode
+from pma_epsmc.nodes.common import PAIR_COMMANDS
 
 TIMEOUT = 0.05
 LIMITS = ValveLimits()
@@ -116,71 +107,21 @@ class PairStepBackend(StepBackend):
         self.events.append(("write2", tuple(volts)))
 
 
-class PairRig:
+class PairRig(Rig):
     """The driver node with ``pair.enabled`` on a two-channel step backend, and a probe."""
 
-    def __init__(self, backend_cls=PairStepBackend) -> None:
-        self.t = 0.0
-        self.backend = None
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=DOMAIN)
-        ns = f"/driver_pair_{os.getpid()}"
-        values = {"autostart": True, "command_timeout": COMMAND_TIMEOUT, "zero_file": "",
-                  "pair.enabled": True}
-
-        def make(cfg):
-            self.backend = backend_cls()
-            return self.backend
-
-        self.driver = DriverNode(
-            context=self.ctx, namespace=ns, backend_factory=make, clock=lambda: self.t,
-            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
-        )
-        self.probe = rclpy.create_node("probe", context=self.ctx, namespace=ns)
-        self.pubs = [self.probe.create_publisher(FluidPressure, t, 10) for t in PAIR_COMMANDS]
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.driver)
-        self.executor.add_node(self.probe)
-        self._stop = threading.Event()
-        self.thread = threading.Thread(
-            target=spin_until, args=(self.executor, self._stop, self.ctx), daemon=True
-        )
-        self.thread.start()
-
-    def sample(self, v=REST_V) -> None:
-        wait_for(self.backend.idle, "the sampling thread waiting for a sample")
-        taken = self.backend.taken
-        self.backend.feed(v)
-        wait_for(lambda: self.backend.taken > taken and self.backend.idle(), "sample handled")
-
-    def command(self, channel, p) -> None:
-        pub = self.pubs[channel]
-        wait_for(lambda: pub.get_subscription_count() > 0, "pressure_command matched")
-        n, events = self.driver.counts["commands"], len(self.backend.events)
-        pub.publish(FluidPressure(fluid_pressure=p))
-        # taken, and written (the node counts a command before it writes it)
-        wait_for(lambda: self.driver.counts["commands"] > n
-                 and len(self.backend.events) > events, "command taken and written")
+    def __init__(self, backend_cls: type = PairStepBackend) -> None:
+        super().__init__(DOMAIN, backend_cls, PAIR_COMMANDS, **{"pair.enabled": True})
 
     def drive(self, p_ago, p_ant, seconds):
         """Command both channels every 10 ms (within the timeout) for ``seconds`` of clock."""
         for _ in range(round(seconds / 0.01)):
             self.t += 0.01
-            self.command(AGO, p_ago)
-            self.command(ANT, p_ant)
+            self.command(p_ago, channel=AGO)
+            self.command(p_ant, channel=ANT)
 
     def writes(self):
         return [v for kind, v in self.backend.events if kind == "write2"]
-
-    def close(self) -> None:
-        if self.backend is not None:
-            self.backend.feed(BackendError("test over"))
-        self._stop.set()
-        self.thread.join(10.0)
-        self.executor.shutdown()
-        self.driver.destroy_node()
-        self.probe.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
 
 
 @pytest.fixture
@@ -193,7 +134,7 @@ def pair_rig():
 def test_driver_pair_drives_both_channels_only_once_both_commanded(pair_rig):
     rig = pair_rig
     rig.sample()
-    rig.command(AGO, 2.0e5)
+    rig.command(2.0e5, channel=AGO)
     rig.sample()
     assert all(v == (VENT_V, VENT_V) for v in rig.writes()), "driven on one channel's command"
     rig.drive(2.0e5, 1.0e5, 0.3)  # the rate limit lets both reach their commands
@@ -209,7 +150,7 @@ def test_driver_pair_vents_both_channels_when_one_falls_silent(pair_rig):
     rig.sample()
     assert rig.writes()[-1][0] > VENT_V
     rig.t += 0.5 * COMMAND_TIMEOUT
-    rig.command(AGO, 2.0e5)  # the agonist goes on, the antagonist stopped
+    rig.command(2.0e5, channel=AGO)  # the agonist goes on, the antagonist stopped
     rig.t += 0.6 * COMMAND_TIMEOUT
     rig.sample()  # the command just written: this sample writes nothing, the next one does
     rig.sample()
@@ -240,5 +181,4 @@ def test_driver_pair_refuses_a_one_channel_backend():
         assert rig.driver.sup.fault.startswith("configure:")
         assert "valve channel" in rig.driver.sup.fault
     finally:
-        rig.backend = None  # never opened: no sampling thread to end
         rig.close()
