@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
 import numpy as np
-from scipy.stats import qmc
 import yaml
 
 from pma_epsmc.params.files import dotted
@@ -86,6 +85,8 @@ class Family:
         each of the ``n`` equal slices of every range holds exactly one draw, so
         a few rigs (the tuner's 8) still reach both ends of every range.
         """
+        from scipy.stats import qmc  # here: importing scipy.stats takes a second
+
         if n < 1:
             raise ValueError("draw at least one rig")
         rng = np.random.default_rng(seed)
