@@ -163,6 +163,7 @@ def test_recovery_metrics_measure_overshoot_past_reference():
     assert m["overshoot_m"] == pytest.approx(max(past))
 
 
+@pytest.mark.slow  # a whole pma-epsmc tune run
 def test_tune_smoke_writes_loadable_gains(tmp_path, capsys):
     out = tmp_path / "gains.yaml"
     assert cli.main(["tune", "--budget", "4", "--only", "pid", "--out", str(out)]) == 0
@@ -172,6 +173,7 @@ def test_tune_smoke_writes_loadable_gains(tmp_path, capsys):
     assert set(gains) == set(REGISTRY)
 
 
+@pytest.mark.slow  # a whole pma-epsmc tune run
 def test_tune_of_some_laws_keeps_the_cost_lines_of_the_others(tmp_path):
     out = tmp_path / "gains.yaml"
     save_gains(out, load_gains(), "Tuned before\nepsmc: cost 2 -> 1 mm-equivalent\n"
@@ -182,6 +184,7 @@ def test_tune_of_some_laws_keeps_the_cost_lines_of_the_others(tmp_path):
     assert "pid: cost 9" not in text and text.count("# pid: cost ") == 1
 
 
+@pytest.mark.slow  # a whole tune --family run
 def test_tune_family_smoke_writes_loadable_gains_tuned_over_the_family(tmp_path, capsys):
     out = tmp_path / "gains.yaml"
     assert cli.main(["tune", "--family", "--samples", "2", "--budget", "4", "--only", "pid",
@@ -194,6 +197,7 @@ def test_tune_family_smoke_writes_loadable_gains_tuned_over_the_family(tmp_path,
     assert set(load_gains(out)) == set(REGISTRY)
 
 
+@pytest.mark.slow  # a tuning over two rigs and their costs
 def test_tuning_over_a_family_costs_each_gain_vector_over_the_same_rigs():
     settings = TuneSettings(budget=4, duration=5.0, optimiser="scipy")
     rigs = load_family(SOURCE_ROOT / FAMILY_FILE).draw(2, 9)
@@ -204,6 +208,7 @@ def test_tuning_over_a_family_costs_each_gain_vector_over_the_same_rigs():
     assert history[0] == family_cost(each, settings)  # the start is the first point
 
 
+@pytest.mark.slow  # starts worker processes
 def test_runs_in_worker_processes_give_what_runs_in_this_one():
     rigs = load_family(SOURCE_ROOT / FAMILY_FILE).draw(2, 2)
     args = (load_gains(), load_model(), rigs, ["pid"], 4.0)

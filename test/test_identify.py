@@ -196,6 +196,7 @@ def test_nrmse_fit_is_100_for_a_perfect_and_0_for_the_mean_prediction():
     assert nrmse_fit(y, np.full_like(y, y.mean())) == pytest.approx(0.0)
 
 
+@pytest.mark.slow  # a whole pma-epsmc identify run and its plot
 def test_command_writes_a_loadable_model_with_fit_in_header(tmp_path, capsys):
     """``pma-epsmc identify`` writes a model file the controllers can load."""
     out, png = tmp_path / "model.yaml", tmp_path / "val.png"
@@ -207,6 +208,7 @@ def test_command_writes_a_loadable_model_with_fit_in_header(tmp_path, capsys):
     assert str(out) in capsys.readouterr().err
 
 
+@pytest.mark.slow  # two whole pma-epsmc identify runs
 def test_a_rig_in_joint_units_gives_the_muscle_model(tmp_path):
     """Through a revolute transmission (rad on joint_state) identify fits the same model."""
     plain, revolute = tmp_path / "plain.yaml", tmp_path / "revolute.yaml"

@@ -152,6 +152,7 @@ def test_knee_gait_spans_its_range_with_exact_derivatives():
     assert ref(0.3).x == pytest.approx(ref(0.3 + ref.period).x)
 
 
+@pytest.mark.slow  # identify the knee, then a closed-loop run
 def test_epsmc_on_the_identified_joint_tracks_a_slow_sine():
     rig = JointRig(SimPair())
     excitation = identify.Excitation(duration=20.0, p_low=1.2e5, p_high=3.8e5)

@@ -42,8 +42,7 @@ def _simulate(gains: EpsmcGains, x0: float, v0: float, phase: float,
     law.reset(0.0, x)
     n = int(duration / DT)
     vs, yd, us = [], [], []
-    sub = 4
-    h = DT / sub
+    h = DT  # one RK4 step a period: 4 steps a period give the same figures to 9 digits
 
     def acc(xx: float, vv: float, u: float, d: float) -> float:
         return MODEL.f(xx, vv, vv >= 0.0) + MODEL.b(xx, vv, vv >= 0.0) * u + d
@@ -55,13 +54,13 @@ def _simulate(gains: EpsmcGains, x0: float, v0: float, phase: float,
         us.append(u)
         d = disturbance(t) if disturbance else 0.0
         yd.append(-law.s_x * (d - law.d_hat))  # d_hat = 0: the paper's law
-        for _ in range(sub):  # RK4 of the exact model with u held
-            k1x, k1v = v, acc(x, v, u, d)
-            k2x, k2v = v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v, u, d)
-            k3x, k3v = v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v, u, d)
-            k4x, k4v = v + h * k3v, acc(x + h * k3x, v + h * k3v, u, d)
-            x += h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-            v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        # RK4 of the exact model with u held
+        k1x, k1v = v, acc(x, v, u, d)
+        k2x, k2v = v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v, u, d)
+        k3x, k3v = v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v, u, d)
+        k4x, k4v = v + h * k3v, acc(x + h * k3x, v + h * k3v, u, d)
+        x += h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
     return np.array(vs), np.array(yd), np.array(us), law
 
 
