@@ -9,8 +9,9 @@ processes) is marked ``ros``, as is a test that starts nodes itself
 
 A test marked ``slow`` (a benchmark-like run: the seeded BENCHMARKS.md
 blocks, whole ``bench``, ``tune`` and ``identify`` runs, worker processes,
-long plant runs; each takes from half a second to a minute) is skipped unless asked for: ``--run-slow``, a ``-m`` expression that names
-``slow``, or the ``CI`` environment variable set.  The README's test command
+long plant runs; each takes from half a second to a minute) is skipped
+unless asked for: ``--run-slow``, a ``-m`` expression that names ``slow``,
+or the ``CI`` environment variable set.  The README's test command
 (``python -m pytest -q --run-slow``, which .ci/run runs) runs everything.
 
 Under CI (the ``CI`` environment variable set, as .ci/run and most CI
