@@ -9,10 +9,12 @@
 # The rest of plant.*, each with its source (Liu et al. 2017: Strojniski vestnik
 # 63(1):56-64; SMC: ITV electro-pneumatic regulator catalogue; ISO 6358 and ISO 8778;
 # Rollon: Mono Rail catalogue; Winter 2009: Biomechanics and Motor Control of Human
-# Movement, 4th ed.; MacKay et al. 1986: J Biomech 19(3):231-238):
+# Movement, 4th ed.; MacKay et al. 1986: J Biomech 19(3):231-238; Tondu 2012: J Intell
+# Mater Syst Struct 23(3):225-253):
 #   plant.hysteresis_width [Pa]: major-loop width of the pressure hysteresis P_eff = H[P_m]
-#       (structure: Liu et al. 2017 modified Prandtl-Ishlinskii; value: 10-20 % of the
-#       stroke at no load)
+#       at mid-range, growing with the pressure from 0 at the valve minimum (braid friction:
+#       Tondu 2012) (structure: Liu et al. 2017 modified Prandtl-Ishlinskii; value: 10-20 %
+#       of the stroke at no load)
 #   plant.hysteresis_asymmetry: skew of the loop: the descending (> 0) or ascending (< 0)
 #       branch bulges by up to this times width/2 at mid-range (asymmetric PMA loops, Liu et
 #       al. 2017)

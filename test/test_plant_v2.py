@@ -107,6 +107,21 @@ def test_quasi_static_loop_width_at_no_load_is_10_to_20_percent_of_the_stroke():
     assert 0.10 <= width / stroke <= 0.20
 
 
+@pytest.mark.parametrize("p_turn", [P_MAX, 300e3, 100e3])
+def test_vented_to_the_valve_minimum_the_muscle_rests_at_zero_on_either_branch(p_turn):
+    # x = 0 is the fully deflated position at no load (the package's definition, v1's
+    # rest at P_min): after an excursion to p_turn and back, the descending branch ends
+    # there too, within the guide's stiction band friction_static / K(P_min)
+    plant = plant_at_rest(BARE)
+    ramp(plant, P_MIN, p_turn)
+    ramp(plant, p_turn, P_MIN)
+    for _ in range(2000):  # settle
+        plant.step(P_MIN, 0.0, DT)
+    band = BARE.friction_static / (BARE.K0_low + BARE.K1_low * P_MIN)
+    assert plant.p_effective == pytest.approx(P_MIN, rel=0, abs=1e-6)
+    assert abs(plant.x) <= band + 1e-9
+
+
 def test_a_reversal_inside_the_loop_stays_inside_it():
     p, x_up, x_down = quasi_static_loop(BARE)
     plant = plant_at_rest(BARE)

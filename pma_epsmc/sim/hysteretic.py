@@ -14,7 +14,12 @@ it, each with its source beside its parameter:
   operators whose ascending and descending envelopes differ (a generalised play,
   Al Janaideh, Rakheja & Su 2011, IEEE/ASME Trans. Mechatronics 16(4):734-744).
   ``F(P_eff)``, ``K(P_eff)`` and ``B(P_eff)`` are v1's fit, so a quasi-static
-  pressure loop gives a length loop, minor loops inside it.
+  pressure loop gives a length loop, minor loops inside it.  The plays'
+  thresholds grow with the gauge pressure above the valve's minimum (0 there):
+  the hysteresis is friction inside the braid's weave (Tondu 2012, J Intell
+  Mater Syst Struct 23(3):225-253), whose normal forces the pressure sets, so a
+  muscle vented to the valve's minimum returns to its rest length on either
+  branch, and ``x = 0`` stays v1's fully deflated position at no load.
 * **Guide friction**: Coulomb, viscous and static (stiction) friction of the
   joint's linear guide (profile-rail figures: Rollon Mono Rail catalogue).
 * **Valve flow**: the muscle's pressure follows the rig's valve output (the
@@ -123,8 +128,10 @@ class HystereticParams(PlantParams):
 
     hysteresis_width: float = param(
         35.0e3, 0.0, 2.0e5,
-        "major-loop width of the pressure hysteresis P_eff = H[P_m] (structure: Liu et al. "
-        "2017 modified Prandtl-Ishlinskii; value: 10-20 % of the stroke at no load)", "Pa")
+        "major-loop width of the pressure hysteresis P_eff = H[P_m] at mid-range, growing "
+        "with the pressure from 0 at the valve minimum (braid friction: Tondu 2012) "
+        "(structure: Liu et al. 2017 modified Prandtl-Ishlinskii; value: 10-20 % of the "
+        "stroke at no load)", "Pa")
     hysteresis_asymmetry: float = param(
         0.5, -1.0, 1.0,
         "skew of the loop: the descending (> 0) or ascending (< 0) branch bulges by up to "
@@ -195,22 +202,24 @@ class HystereticParams(PlantParams):
         super().__post_init__()
         if self.friction_static < self.friction_coulomb:
             raise ValueError("HystereticParams: friction_static must be >= friction_coulomb")
-        if abs(self.hysteresis_asymmetry) * self.hysteresis_width > 0.5 * (
+        if (abs(self.hysteresis_asymmetry) + 1.0) * self.hysteresis_width > 0.5 * (
                 VALVE_P_MAX - VALVE_P_MIN):
-            raise ValueError("HystereticParams: |asymmetry| * width must be <= half the "
-                             "valve range (the envelopes must rise with the pressure)")
+            raise ValueError("HystereticParams: (|asymmetry| + 1) * width must be <= half "
+                             "the valve range (the envelopes must rise with the pressure)")
 
 
 class PlayHysteresis:
     """
     ``P_eff = H[P]``: the mean of ``n`` generalised play operators (rate-independent).
 
-    Operator ``i`` (threshold ``r_i = i w_max / n``) keeps ``y_i`` inside
-    ``[g_a(P) - r_i, g_d(P) + r_i]``, moving it only when an edge pushes it; the
+    Operator ``i`` (threshold ``r_i = i w_max / n`` at mid-range) keeps ``y_i``
+    inside ``[g_a(P) - 2 u r_i, g_d(P) + 2 u r_i]``, moving it only when an edge
+    pushes it; ``u`` is ``P`` across the valve range, so the thresholds grow with
+    the pressure from 0 at the valve's minimum (the braid's friction, whose
+    normal forces the pressure sets: there both branches meet the input).  The
     envelopes are ``P`` minus (ascending) or plus (descending) a bulge
-    ``2 |a| W u (1 - u)`` on the side of the asymmetry ``a`` (``u`` is ``P``
-    across the valve range).  The saturated loop is ``W`` wide (``W (1 + |a|/2)``
-    at mid-range); minor loops stay inside it.
+    ``2 |a| W u (1 - u)`` on the side of the asymmetry ``a``.  The saturated loop
+    is ``W (1 + |a|/2)`` wide at mid-range; minor loops stay inside it.
     """
 
     def __init__(self, width: float, asymmetry: float, n: int, p0: float) -> None:
@@ -232,18 +241,20 @@ class PlayHysteresis:
         """Return the current ``P_eff`` [Pa]."""
         return self._out
 
-    def _edges(self, P: float) -> tuple[float, float]:
+    def _edges(self, P: float) -> tuple[float, float, float]:
+        """Return the envelopes at ``P`` and the thresholds' scale ``2 u`` there."""
         u = min(max((P - VALVE_P_MIN) / (VALVE_P_MAX - VALVE_P_MIN), 0.0), 1.0)
         bump = u * (1.0 - u)
-        return P - self._bulge_down * bump, P + self._bulge_up * bump
+        return P - self._bulge_down * bump, P + self._bulge_up * bump, 2.0 * u
 
     def peek(self, P: float) -> float:
         """Return ``P_eff`` if the input moved to ``P`` now, without moving it."""
         if not self._on:
             return P
-        lo, hi = self._edges(P)
+        lo, hi, scale = self._edges(P)
         total = 0.0
         for r, y in zip(self._r, self._y):
+            r *= scale
             if y < lo - r:
                 y = lo - r
             elif y > hi + r:
@@ -256,9 +267,10 @@ class PlayHysteresis:
         if not self._on:
             self._out = P
             return P
-        lo, hi = self._edges(P)
+        lo, hi, scale = self._edges(P)
         ys = []
         for r, y in zip(self._r, self._y):
+            r *= scale
             if y < lo - r:
                 y = lo - r
             elif y > hi + r:
@@ -496,7 +508,8 @@ Biomed Engin 12(4), converted to SI (pma_epsmc/sim/plant.py).
 The rest of plant.*, each with its source (Liu et al. 2017: Strojniski vestnik
 63(1):56-64; SMC: ITV electro-pneumatic regulator catalogue; ISO 6358 and ISO 8778;
 Rollon: Mono Rail catalogue; Winter 2009: Biomechanics and Motor Control of Human
-Movement, 4th ed.; MacKay et al. 1986: J Biomech 19(3):231-238):"""
+Movement, 4th ed.; MacKay et al. 1986: J Biomech 19(3):231-238; Tondu 2012: J Intell
+Mater Syst Struct 23(3):225-253):"""
 
 
 def header() -> str:
