@@ -73,7 +73,8 @@ def scipy_run(params: RigParams, applied: np.ndarray, method: str, rtol: float) 
         dpm = min(want, plant.fill_rate(pm)) if want > 0 else max(want, -plant.exhaust_rate(pm))
         s = min(max((pm - VALVE_P_MIN) / (VALVE_P_MAX - VALVE_P_MIN), 0.0), 1.0)
         lo, hi = pm - bulge_down * s * (1 - s), pm + bulge_up * s * (1 - s)
-        plays = [min(max(yi, lo - ri), hi + ri) for yi, ri in zip(y[4:], r)]
+        scale = 2.0 * s  # the thresholds grow with the pressure (PlayHysteresis)
+        plays = [min(max(yi, lo - scale * ri), hi + scale * ri) for yi, ri in zip(y[4:], r)]
         pe = sum(plays) / n_ops
         d_f1, d_k = plant.drift(t)
         K = (p.K0_low + p.K1_low * pe if pe < p.P_K else p.K0_high + p.K1_high * pe)

@@ -32,8 +32,10 @@ from pma_epsmc.experiments.tune import (
 from pma_epsmc.params.files import SOURCE_ROOT
 from pma_epsmc.params.shipped import (
     FAMILY_FILE,
+    GAINS_FILE,
     load_gains,
     load_model,
+    MODEL_FILE,
     NOMINAL_GAINS_FILE,
     save_gains,
 )
@@ -170,6 +172,14 @@ def test_tune_smoke_writes_loadable_gains(tmp_path, capsys):
     assert text.startswith("# Tuned by pma-epsmc tune")
     gains = load_gains(out)
     assert set(gains) == set(REGISTRY)
+
+
+def test_tune_header_names_the_rig_model_and_start_it_tuned_on(tmp_path):
+    out = tmp_path / "gains.yaml"
+    assert cli.main(["tune", "--budget", "4", "--only", "pid", "--start", GAINS_FILE,
+                     "--out", str(out)]) == 0
+    assert (f"rig pma-bench-v1 (default), model {MODEL_FILE}, start {GAINS_FILE}\n"
+            in out.read_text())
 
 
 def test_tune_of_some_laws_keeps_the_cost_lines_of_the_others(tmp_path):

@@ -89,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
     header = (
         "Tuned by pma-epsmc tune: same optimiser, cost and budget for every controller\n"
         f"budget {settings.budget} runs of {settings.duration:g} s, span x/{settings.span:g}, "
-        f"seed {settings.seed}, noise seed {settings.noise_seed}, nominal rig\n"
+        f"seed {settings.seed}, noise seed {settings.noise_seed}, rig {rig_params.name} "
+        f"({args.plant or 'default'}), model {args.model or shipped.MODEL_FILE}, start "
+        f"{args.start or 'the documented defaults'}\n"
         if family is None else
         "Tuned by pma-epsmc tune --family: same optimiser, cost, budget and rigs for every "
         "controller\n"
