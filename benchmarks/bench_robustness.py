@@ -9,9 +9,10 @@ Issue 9, part 3, in one command: robust tuning, the robustness bench, the accept
 2. ``pma-epsmc bench --family --samples 50 --seed 0 --json PATH`` (50 other rigs, five
    references, box plots), timed;
 
-3. ``pma-epsmc bench --plant config/rig_v2.yaml --gains config/gains_tuned.yaml`` (v2
-   nominal, the shipped gains) and the 10 N push on v1 (shipped EPSMC and the paper's law
-   with the nominal gains, as bench_model_error.py runs it);
+3. ``pma-epsmc bench --plant config/rig_v2.yaml --gains config/gains_v2.yaml --model
+   config/model_v2.yaml`` (v2 nominal, with the model identified on v2 and every law tuned
+   on v2 the same way) and the 10 N push on v1 (shipped EPSMC and the paper's law with the
+   nominal gains, as bench_model_error.py runs it);
 
 then prints the issue's acceptance, figure by figure.  Without
 ``--tune`` it benches the gains shipped now.  Wall times depend on what else runs on
@@ -81,7 +82,7 @@ def v2_nominal(path: str) -> list[tuple[str, str, bool]]:
     order = sorted(table, key=lambda n: table[n]["max_error_m"])
     paper = sorted((n for n in table if REGISTRY[n].paper),
                    key=lambda n: REGISTRY[n].paper.max_error)
-    print(f"v2 nominal, shipped gains, MaxERROR order: {' < '.join(order)}; "
+    print(f"v2 nominal, gains and model of v2, MaxERROR order: {' < '.join(order)}; "
           f"paper's Table 2: {' < '.join(paper)}")
     return [
         ("v2 EPSMC MaxERROR <= 0.5 mm", f"{e['max_error_m'] * 1e3:.3f} mm",
@@ -122,8 +123,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"\nAcceptance (issue 9, part 3), {data['family']['samples']} rigs of "
           f"{data['family']['name']}, draw seed {data['family']['seed']}:")
     v2_json = str(Path(args.json).with_suffix(".v2.json"))
-    timed(["bench", "--plant", "config/rig_v2.yaml", "--gains", "config/gains_tuned.yaml",
-           "--json", v2_json, "--no-figures", "--quiet"])
+    timed(["bench", "--plant", "config/rig_v2.yaml", "--gains", "config/gains_v2.yaml",
+           "--model", "config/model_v2.yaml", "--json", v2_json, "--no-figures", "--quiet"])
     push()
     for goal, measured, met in acceptance(data, names) + v2_nominal(v2_json):
         print(f"  {goal:42s} {measured:34s} {'met' if met else 'MISSED'}")

@@ -10,6 +10,7 @@ import yaml
 
 from pma_epsmc import cli
 from pma_epsmc.control.laws import REGISTRY
+from pma_epsmc.control.model import PmaModel
 from pma_epsmc.params.shipped import load_gains
 from pma_epsmc.sim.hysteretic import (
     header,
@@ -24,6 +25,9 @@ from pma_epsmc.sim.plant import Plant, PlantParams
 from pma_epsmc.sim.rig import RigParams, SimRig
 
 V2_YAML = Path(__file__).resolve().parents[1] / RIG_FILE_V2
+V2_MODEL_FILE = "config/model_v2.yaml"
+V2_MODEL = V2_YAML.parent / "model_v2.yaml"
+V2_GAINS = V2_YAML.parent / "gains_v2.yaml"
 P_MIN, P_MAX = 5.0e3, 5.0e5
 DT = 1e-3
 
@@ -79,6 +83,22 @@ def test_rig_v2_yaml_cites_a_source_for_every_added_parameter():
     assert "".join(f"# {line}\n" for line in header().splitlines()) in text
     added = set(vars(HystereticParams())) - set(vars(PlantParams()))
     assert all(f"plant.{name}" in text for name in added)
+
+
+def test_v2_model_file_is_what_identify_finds_on_the_v2_rig(tmp_path):
+    # config/model_v2.yaml is the model EPSMC, SMC and PSMC use on v2: identified on v2
+    # (seeded), so it must follow the plant
+    out = tmp_path / "model.yaml"
+    assert cli.main(["identify", "--plant", str(V2_YAML), "--out", str(out)]) == 0
+    found, shipped = (dataclasses.asdict(PmaModel.load(p)) for p in (out, V2_MODEL))
+    assert found == pytest.approx(shipped, rel=1e-9)  # the same fit up to rounding
+
+
+def test_v2_gains_file_has_every_law_and_says_it_was_tuned_on_v2_with_its_model():
+    text = V2_GAINS.read_text(encoding="utf-8")
+    assert f"rig pma-bench-v2 ({RIG_FILE_V2}), model {V2_MODEL_FILE}" in text
+    gains = load_gains(V2_GAINS)
+    assert all(isinstance(gains[n], REGISTRY[n].Gains) for n in REGISTRY)
 
 
 @pytest.mark.slow  # a tuning run on the v2 plant
