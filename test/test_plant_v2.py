@@ -10,6 +10,7 @@ import yaml
 
 from pma_epsmc import cli
 from pma_epsmc.control.laws import REGISTRY
+from pma_epsmc.control.model import PmaModel
 from pma_epsmc.params.shipped import load_gains
 from pma_epsmc.sim.hysteretic import (
     header,
@@ -24,6 +25,9 @@ from pma_epsmc.sim.plant import Plant, PlantParams
 from pma_epsmc.sim.rig import RigParams, SimRig
 
 V2_YAML = Path(__file__).resolve().parents[1] / RIG_FILE_V2
+V2_MODEL_FILE = "config/model_v2.yaml"
+V2_MODEL = V2_YAML.parent / "model_v2.yaml"
+V2_GAINS = V2_YAML.parent / "gains_v2.yaml"
 P_MIN, P_MAX = 5.0e3, 5.0e5
 DT = 1e-3
 
@@ -81,6 +85,22 @@ def test_rig_v2_yaml_cites_a_source_for_every_added_parameter():
     assert all(f"plant.{name}" in text for name in added)
 
 
+def test_v2_model_file_is_what_identify_finds_on_the_v2_rig(tmp_path):
+    # config/model_v2.yaml is the model EPSMC, SMC and PSMC use on v2: identified on v2
+    # (seeded), so it must follow the plant
+    out = tmp_path / "model.yaml"
+    assert cli.main(["identify", "--plant", str(V2_YAML), "--out", str(out)]) == 0
+    found, shipped = (dataclasses.asdict(PmaModel.load(p)) for p in (out, V2_MODEL))
+    assert found == pytest.approx(shipped, rel=1e-9)  # the same fit up to rounding
+
+
+def test_v2_gains_file_has_every_law_and_says_it_was_tuned_on_v2_with_its_model():
+    text = V2_GAINS.read_text(encoding="utf-8")
+    assert f"rig pma-bench-v2 ({RIG_FILE_V2}), model {V2_MODEL_FILE}" in text
+    gains = load_gains(V2_GAINS)
+    assert all(isinstance(gains[n], REGISTRY[n].Gains) for n in REGISTRY)
+
+
 @pytest.mark.slow  # a tuning run on the v2 plant
 def test_tune_runs_on_the_v2_rig_file(tmp_path):
     out = tmp_path / "gains.yaml"
@@ -105,6 +125,21 @@ def test_quasi_static_loop_width_at_no_load_is_10_to_20_percent_of_the_stroke():
           f"{stroke * 1e3:.2f} mm stroke = {100 * width / stroke:.1f} % "
           f"(widest at {p[np.argmax(x_down - x_up)] / 1e3:.0f} kPa)")
     assert 0.10 <= width / stroke <= 0.20
+
+
+@pytest.mark.parametrize("p_turn", [P_MAX, 300e3, 100e3])
+def test_vented_to_the_valve_minimum_the_muscle_rests_at_zero_on_either_branch(p_turn):
+    # x = 0 is the fully deflated position at no load (the package's definition, v1's
+    # rest at P_min): after an excursion to p_turn and back, the descending branch ends
+    # there too, within the guide's stiction band friction_static / K(P_min)
+    plant = plant_at_rest(BARE)
+    ramp(plant, P_MIN, p_turn)
+    ramp(plant, p_turn, P_MIN)
+    for _ in range(2000):  # settle
+        plant.step(P_MIN, 0.0, DT)
+    band = BARE.friction_static / (BARE.K0_low + BARE.K1_low * P_MIN)
+    assert plant.p_effective == pytest.approx(P_MIN, rel=0, abs=1e-6)
+    assert abs(plant.x) <= band + 1e-9
 
 
 def test_a_reversal_inside_the_loop_stays_inside_it():
