@@ -53,6 +53,7 @@
     emulated:
       rig_file: ''  # rig parameter file for the emulator (empty: pma-bench-v1)
       record: ''  # CSV record of what reached the emulated valve (empty: none)
+      pair_file: ''  # pair.enabled: the pair of the two-valve emulator (empty: the knee)
     comedi:
       device: /dev/comedi0  # comedi device file
       ai_subdevice: 0  # analog input subdevice
@@ -61,6 +62,7 @@
       ai_aref: ground  # input reference (ground = RSE)
       ao_subdevice: 1  # analog output subdevice
       ao_channel: 0  # valve output channel (ITV1030 input)
+      ao_channel2: -1  # a pair's second valve (antagonist) channel; -1: none
       ao_range: 0  # output range index (PCI-6025E: 0 = +-10 V)
     nidaqmx:
       ai_channel: Dev1/ai0  # sensor input (physical channel)
@@ -68,6 +70,7 @@
       ai_max: 5.0  # highest expected sensor voltage [V]
       terminal: RSE  # input terminal configuration
       ao_channel: Dev1/ao0  # valve output (physical channel)
+      ao_channel2: ''  # a pair's second valve (antagonist), e.g. Dev1/ao1; empty: none
       ao_min: 0.0  # lowest valve voltage [V]
       ao_max: 5.0  # highest valve voltage [V]
       hw_timed: false  # hardware-timed single point input (board paces the loop)

@@ -6,14 +6,21 @@ import argparse
 import math
 from pathlib import Path
 import signal
+from typing import Union
 
-from pma_epsmc.driver.emulator import Emulator, FAULTS
+from pma_epsmc.driver.emulator import BoardRig, Emulator, FAULTS, PairBoardRig
+from pma_epsmc.sim.pair import PairParams, SimPair
 from pma_epsmc.sim.rig import RigParams, SimRig
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``pma-epsmc emulate``."""
     parser.add_argument("--rig", type=Path, help="rig parameter file (default: pma-bench-v1)")
+    parser.add_argument(
+        "--pair", type=Path, nargs="?", const=Path(""), default=None, metavar="FILE",
+        help="a two-valve board on an antagonistic pair (FILE: its parameters, e.g. "
+             "config/knee_pair.yaml; none: the shipped knee)",
+    )
     parser.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
     parser.add_argument(
         "--timeout-ms", type=int, default=100, help="firmware command timeout [ms] (default 100)"
@@ -41,12 +48,21 @@ def run(args: argparse.Namespace) -> int:
 
     SIGUSR1 starts the ``--fault`` at once (tests start it when the loop runs).
     """
-    params = RigParams.load(args.rig) if args.rig else RigParams()
-    rig = SimRig(params)
+    sim: Union[SimPair, SimRig]
+    rig: BoardRig
+    if args.pair is not None:
+        sim = SimPair(PairParams.load(args.pair) if str(args.pair) else PairParams())
+        rig, valves = PairBoardRig(sim), 2
+    else:
+        sim = rig = SimRig(RigParams.load(args.rig) if args.rig else RigParams())
+        valves = 1
     if args.seed is not None:
-        rig.reset(args.seed)
+        sim.reset(args.seed)
     record = open(args.record, "w", encoding="utf-8") if args.record else None
-    emu = Emulator(rig, args.timeout_ms, record, args.fault, args.fault_at, args.fault_duration)
+    emu = Emulator(
+        rig, args.timeout_ms, record, args.fault, args.fault_at, args.fault_duration,
+        valves=valves,
+    )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: emu.stop())
     signal.signal(signal.SIGUSR1, lambda *_: emu.trigger_fault())

@@ -2,7 +2,8 @@
 The one small interface every DAQ backend implements.
 
 A backend moves volts, nothing else: it reads the position sensor's voltage
-and writes the valve's command voltage.  SI conversion, limits and checks are
+and writes the valve's command voltage (each valve's, on a device that drives
+an antagonistic pair's two: :attr:`Backend.valve_channels`).  SI conversion, limits and checks are
 the signal chain's (:mod:`.chain`); pacing, watchdogs and ROS are the node's.
 Any failure raises :class:`BackendError`, on which the caller vents and
 reports; :class:`BackendUnavailable` says the backend cannot run on this
@@ -60,9 +61,10 @@ class Backend(ABC):
     name: ClassVar[str]
     paced: ClassVar[bool] = False
     groups: ClassVar[Mapping[str, type]] = {}
-    #: Valve outputs the device drives (an antagonistic pair needs two; every shipped
-    #: backend drives one so far).
-    valve_channels: ClassVar[int] = 1
+    #: Valve outputs the device drives (an antagonistic pair needs two), known once open:
+    #: comedi and NI-DAQmx from their parameters (a second AO channel), the serial
+    #: board from its INFO.
+    valve_channels: int = 1
 
     def __init__(self) -> None:
         self._dac: Optional[Dac] = None
@@ -93,20 +95,29 @@ class Backend(ABC):
 
     @abstractmethod
     def write_valve_voltage(self, volts: float) -> None:
-        """Write the valve command voltage [V] (on a DAC code; see :class:`.chain.Dac`)."""
+        """
+        Write the valve command voltage [V] (on a DAC code; see :class:`.chain.Dac`).
+
+        On a device with more valve channels, the first's; every other is vented.
+        """
 
     def write_valve_voltages(self, volts: Sequence[float]) -> None:
         """
         Write every valve output at once, one voltage per channel in channel order.
 
         The default serves a one-channel device; a backend with
-        :attr:`valve_channels` > 1 overrides it, and its :meth:`vent` vents them all.
+        :attr:`valve_channels` > 1 overrides it (checking the count with
+        :meth:`check_channels`), and its :meth:`vent` vents them all.
         """
+        self.check_channels(volts)
+        self.write_valve_voltage(volts[0])
+
+    def check_channels(self, volts: Sequence[float]) -> None:
+        """Raise BackendError unless ``volts`` holds one voltage per valve channel."""
         if len(volts) != self.valve_channels:
             raise BackendError(
                 f"{self.name}: {len(volts)} valve voltages for {self.valve_channels} channel(s)"
             )
-        self.write_valve_voltage(volts[0])
 
     @abstractmethod
     def vent(self) -> None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import ctypes
 from dataclasses import dataclass
 import errno
-from typing import Any, Optional, TYPE_CHECKING
+from typing import Any, Optional, Sequence, TYPE_CHECKING
 
 from pma_epsmc.driver.backend import Backend, BackendError, BackendUnavailable
 from pma_epsmc.driver.chain import Dac
@@ -182,6 +182,12 @@ class ComediParams:
     )
     ao_subdevice: int = param(1, 0, 255, "analog output subdevice", read_only=True)
     ao_channel: int = param(0, 0, 255, "valve output channel (ITV1030 input)", read_only=True)
+    ao_channel2: int = param(
+        -1, -1, 255,
+        "second valve output channel on the same subdevice and range: an antagonistic pair's "
+        "antagonist (pair.enabled); -1: none",
+        read_only=True,
+    )
     ao_range: int = param(
         0, 0, 255, "output range index (PCI-6025E: 0 = +-10 V)", read_only=True
     )
@@ -189,10 +195,12 @@ class ComediParams:
 
 class ComediBackend(Backend):
     """
-    Sensor on an AI channel, valve on an AO channel of a comedi board.
+    Sensor on an AI channel, valve on an AO channel of a comedi board (a pair: on two).
 
     ``vent_volts`` is the valve's vent voltage; ``lib`` defaults to the real
-    libcomedi, loaded at :meth:`open`.
+    libcomedi, loaded at :meth:`open`.  With ``ao_channel2`` the second valve
+    is on that channel of the same subdevice and range (two channels:
+    :meth:`write_valve_voltages`; :meth:`vent` vents both).
     """
 
     name = "comedi"
@@ -204,6 +212,13 @@ class ComediBackend(Backend):
         self.vent_volts = vent_volts
         self._lib = lib
         self._dev: Optional[Comedi] = None
+        #: The AO channel of each valve, the first valve's first.
+        self.ao_channels = (params.ao_channel,) + (
+            (params.ao_channel2,) if params.ao_channel2 >= 0 else ()
+        )
+        self.valve_channels = len(self.ao_channels)
+        if len(set(self.ao_channels)) != self.valve_channels:
+            raise ValueError(f"comedi: ao_channel2 {params.ao_channel2} is ao_channel")
 
     @classmethod
     def from_params(cls, params: "DriverParams") -> "ComediBackend":
@@ -220,6 +235,15 @@ class ComediBackend(Backend):
             self._ai_rng = dev.range(p.ai_subdevice, p.ai_channel, p.ai_range)
             self._ao_max = dev.maxdata(p.ao_subdevice, p.ao_channel)
             self._ao_rng = dev.range(p.ao_subdevice, p.ao_channel, p.ao_range)
+            for chan in self.ao_channels[1:]:  # the second valve: the same DAC, or refused
+                rng = dev.range(p.ao_subdevice, chan, p.ao_range).contents
+                first = self._ao_rng.contents
+                if dev.maxdata(p.ao_subdevice, chan) != self._ao_max or (
+                        (rng.min, rng.max) != (first.min, first.max)):
+                    raise BackendError(
+                        f"{p.device}: AO channels {p.ao_channel} and {chan} differ in "
+                        "resolution or range"
+                    )
         except BackendError:
             dev.close()
             raise
@@ -241,17 +265,33 @@ class ComediBackend(Backend):
         return dev.to_phys(raw, self._ai_rng, self._ai_max)
 
     def write_valve_voltage(self, volts: float) -> None:
-        """Write the highest AO code whose voltage is not above ``volts``."""
+        """Write the highest AO code not above ``volts`` on the first valve, vent any other."""
+        self.write_valve_voltages([volts] + [self.vent_volts] * (self.valve_channels - 1))
+
+    def write_valve_voltages(self, volts: Sequence[float]) -> None:
+        """Write each valve's channel, the first valve's first."""
+        self.check_channels(volts)
+        for chan, v in zip(self.ao_channels, volts):
+            self._write(chan, v)
+
+    def _write(self, chan: int, volts: float) -> None:
         p = self.params
         dev = self._device()
         code = dev.from_phys(volts, self._ao_rng, self._ao_max)
         if code > 0 and self.dac.volts(code) > volts + 1e-12:
             code -= 1  # from_phys rounds to nearest; never round the valve up
-        dev.write(p.ao_subdevice, p.ao_channel, p.ao_range, AREFS["ground"], code)
+        dev.write(p.ao_subdevice, chan, p.ao_range, AREFS["ground"], code)
 
     def vent(self) -> None:
-        """Write the vent voltage."""
-        self.write_valve_voltage(self.vent_volts)
+        """Write the vent voltage on every valve's channel (each tried, the first error raised)."""
+        errors = []
+        for chan in self.ao_channels:
+            try:
+                self._write(chan, self.vent_volts)
+            except BackendError as exc:
+                errors.append(exc)
+        if errors:
+            raise errors[0]
 
     def close(self) -> None:
         """Vent (best effort) and close the device."""

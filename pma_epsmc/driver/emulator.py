@@ -8,10 +8,19 @@ a 16-bit ADC, the valve command from a 12-bit DAC into the simulated
 ITV1030, the protocol of ``docs/serial-protocol.md``, and the command timeout
 that vents the valve by itself when the host goes silent.
 
+With ``--pair`` the board drives two valves, an antagonistic pair's
+(:class:`~pma_epsmc.sim.pair.SimPair`, the knee of ``config/knee_pair.yaml``
+by default), and its sensor reads the joint's angle as the arc length
+``radius * q`` on the pulley (so the driver's ``joint.kind: revolute`` with the
+pulley's radius publishes the angle); without it the board is the one-valve
+rig and speaks exactly the one-valve frames (:data:`.protocol.ONE_VALVE`).
+
 For tests and benchmarks it injects link and sensor faults (``--fault``) and
 records what reached the valve (``--record``, CSV: monotonic time, event,
-DAC code, pressure command), so that "nothing above p_max was written" and
-"vented within the stated time" are checked on what the valve got.
+DAC code, pressure command, detail; a two-valve board writes both valves'
+codes and pressures in their columns, space-separated), so that "nothing above
+p_max was written" and "vented within the stated time" are checked on what
+the valves got.
 
 :class:`Firmware` is the protocol state machine alone (bytes in, bytes out,
 time injected); :class:`Emulator` adds the pseudo-terminal, the real-time loop,
@@ -29,7 +38,7 @@ import subprocess
 import sys
 import time
 import tty
-from typing import Any, Callable, NamedTuple, Optional, TextIO, TYPE_CHECKING, Union
+from typing import Any, Callable, NamedTuple, Optional, Protocol, TextIO, TYPE_CHECKING, Union
 
 from pma_epsmc.driver import protocol as P
 from pma_epsmc.driver.backend import BackendError, BackendUnavailable
@@ -37,6 +46,7 @@ from pma_epsmc.driver.chain import Dac, ValveScale
 from pma_epsmc.driver.serial_backend import SerialBackend, SerialParams
 from pma_epsmc.params.files import SOURCE_ROOT
 from pma_epsmc.params.spec import param
+from pma_epsmc.sim.pair import SimPair
 from pma_epsmc.sim.rig import SimRig
 
 if TYPE_CHECKING:
@@ -60,6 +70,46 @@ VENTING_EVENTS = ("hello", "vent", "timeout", "stop")
 Log = Callable[[float, str, str], None]
 
 
+class BoardRig(Protocol):
+    """What the board drives: one pressure per valve in, the sensor's position [m] out."""
+
+    params: Any  # with the period ``dt`` [s]
+
+    def command(self, *pressures: float) -> None:
+        """Apply one pressure command [Pa] per valve for the coming period."""
+
+    def sample(self) -> float:
+        """Return the position [m] the sensor measures now."""
+
+    def step(self) -> None:
+        """Advance one period."""
+
+
+class PairBoardRig:
+    """
+    The antagonistic pair as the two-valve board sees it: the angle as the pulley's arc [m].
+
+    ``radius * q`` is what a driver with ``joint.kind: revolute`` and the
+    pulley's ``joint.radius`` turns back into the angle [rad].
+    """
+
+    def __init__(self, pair: SimPair) -> None:
+        self.pair = pair
+        self.params = pair.params
+
+    def command(self, p_agonist: float, p_antagonist: float) -> None:
+        """Apply the agonist's and the antagonist's pressure commands [Pa]."""
+        self.pair.command(p_agonist, p_antagonist)
+
+    def sample(self) -> float:
+        """Return the encoder's angle as the arc length on the pulley [m]."""
+        return self.params.joint.radius * self.pair.sample()
+
+    def step(self) -> None:
+        """Advance the pair one period."""
+        self.pair.step()
+
+
 class Firmware:
     """
     The board's protocol and safety logic around a :class:`~pma_epsmc.sim.rig.SimRig`.
@@ -72,11 +122,20 @@ class Firmware:
         Command timeout used when ARM asks for 0 (and the most it grants).
     log:
         ``log(now, event, detail)`` for every state change and DAC change.
+    valves:
+        Valve outputs: 1 (the one-valve board, its short INFO and SAMPLE) or 2
+        (an antagonistic pair; ``rig.command`` takes two pressures).  Every
+        vent (HELLO, VENT, the timeout, power off) vents all of them.
 
     """
 
-    def __init__(self, rig: SimRig, timeout_ms: int = 100, log: Optional[Log] = None) -> None:
+    def __init__(
+        self, rig: BoardRig, timeout_ms: int = 100, log: Optional[Log] = None, valves: int = 1
+    ) -> None:
+        if valves not in (1, 2):
+            raise ValueError(f"Firmware: one valve or a pair, not {valves}")
         self.rig = rig
+        self.valves = valves
         self.valve = ValveScale()
         self.max_timeout_ms = min(timeout_ms, MAX_TIMEOUT_MS)
         self.timeout = timeout_ms * 1e-3
@@ -85,7 +144,8 @@ class Firmware:
         self._seq = 0
         self.armed = False
         self.timed_out = False
-        self.code = VENT_CODE
+        #: Each valve's DAC code.
+        self.codes = [VENT_CODE] * valves
         self.ack_seq = 0
         self.last_rx = -math.inf
         self.adc_override: Optional[int] = None
@@ -93,8 +153,13 @@ class Firmware:
         self.info = P.Info(
             P.VERSION, 16, 12, round(ADC.v_min * 1e6), round(ADC.v_max * 1e6),
             round(DAC.v_min * 1e6), round(DAC.v_max * 1e6), round(rig.params.dt * 1e6),
-            self.max_timeout_ms,
+            self.max_timeout_ms, valves,
         )
+
+    @property
+    def code(self) -> int:
+        """Return the first valve's DAC code (the one-valve board's only one)."""
+        return self.codes[0]
 
     def pressure(self, code: int) -> float:
         """Pressure command [Pa] the valve gets from DAC ``code``."""
@@ -114,7 +179,7 @@ class Firmware:
             if frame.type == P.Type.HELLO:
                 self._set_vented(now, "hello", disarm=True)
                 self.timed_out = False
-                return self._send(P.Type.INFO, P.pack(self.info))
+                return self._send(P.Type.INFO, P.pack(self.info, one_valve=self.valves == 1))
             if frame.type == P.Type.ARM:
                 asked = P.unpack_u16(frame.payload)
                 ms = min(asked or self.max_timeout_ms, self.max_timeout_ms)
@@ -123,10 +188,13 @@ class Firmware:
                 self._log(now, "arm", f"timeout {ms} ms")
                 return self._ack(frame)
             if frame.type == P.Type.COMMAND:
-                code = P.unpack_u16(frame.payload)
+                codes = P.unpack_codes(frame.payload)  # one code: the first valve's only
+                if len(codes) > self.valves:
+                    raise ValueError(f"{len(codes)} codes for {self.valves} valve(s)")
                 if not self.armed:
                     return self._nak(P.NakReason.NOT_ARMED, frame.seq)
-                self._set_code(min(code, DAC.maxcode), now)
+                codes += (VENT_CODE,) * (self.valves - len(codes))  # one code: the rest vented
+                self._set_codes([min(c, DAC.maxcode) for c in codes], now)
                 return b""
             if frame.type == P.Type.VENT:
                 self._set_vented(now, "vent", disarm=True)
@@ -145,7 +213,7 @@ class Firmware:
             self.timed_out = True
             self._set_vented(now, "timeout", disarm=True)
         rig = self.rig
-        rig.command(self.pressure(self.code))
+        rig.command(*(self.pressure(c) for c in self.codes))
         if self.adc_override is not None:
             adc = self.adc_override
         else:
@@ -153,23 +221,24 @@ class Firmware:
         flags = (P.Flag.ARMED if self.armed else 0) | (P.Flag.TIMEOUT if self.timed_out else 0)
         t_us = round((now - self.t0) * 1e6) & 0xFFFFFFFF
         sample = P.Sample(
-            t_us, adc, self.code, int(flags), self.ack_seq, self._decoder.bad_frames & 0xFF
+            t_us, adc, self.codes[0], int(flags), self.ack_seq, self._decoder.bad_frames & 0xFF,
+            self.codes[-1],
         )
         rig.step()
-        return self._send(P.Type.SAMPLE, P.pack(sample))
+        return self._send(P.Type.SAMPLE, P.pack(sample, one_valve=self.valves == 1))
 
     def power_off(self, now: float) -> None:
         """Cut the board's power: the valve gets no voltage, i.e. it vents."""
         self._set_vented(now, "stop", disarm=True)
 
-    def _set_code(self, code: int, now: float) -> None:
-        if code != self.code:
-            self.code = code
+    def _set_codes(self, codes: list[int], now: float) -> None:
+        if codes != self.codes:
+            self.codes = codes
             self._log(now, "dac", "")
 
     def _set_vented(self, now: float, why: str, disarm: bool) -> None:
         self.armed = self.armed and not disarm
-        self.code = VENT_CODE
+        self.codes = [VENT_CODE] * self.valves
         self._log(now, why, "")
 
     def _ack(self, frame: P.Frame) -> bytes:
@@ -192,6 +261,8 @@ class Emulator:
     ----------
     rig:
         The simulated rig (its ``dt`` is the sample period).
+    valves:
+        The board's valve outputs (2: ``rig`` is a :class:`PairBoardRig`).
     timeout_ms:
         The firmware's command timeout.
     record:
@@ -205,18 +276,19 @@ class Emulator:
 
     def __init__(
         self,
-        rig: SimRig,
+        rig: BoardRig,
         timeout_ms: int = 100,
         record: Optional[TextIO] = None,
         fault: Optional[str] = None,
         fault_at: float = 1.0,
         fault_duration: float = math.inf,
         seed: int = 0,
+        valves: int = 1,
     ) -> None:
         if fault is not None and fault not in FAULTS:
             raise ValueError(f"unknown fault {fault!r}; choose from {list(FAULTS)}")
         self._record = record
-        self.firmware = Firmware(rig, timeout_ms, self._log)
+        self.firmware = Firmware(rig, timeout_ms, self._log, valves)
         self.master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self.master, False)
@@ -235,9 +307,10 @@ class Emulator:
 
     def _log(self, now: float, event: str, detail: str) -> None:
         if self._record is not None:
-            code = self.firmware.code
-            p = self.firmware.pressure(code)
-            self._record.write(f"{now:.6f},{event},{code},{p:.1f},{detail}\n")
+            fw = self.firmware
+            codes = " ".join(str(c) for c in fw.codes)
+            ps = " ".join(f"{fw.pressure(c):.1f}" for c in fw.codes)
+            self._record.write(f"{now:.6f},{event},{codes},{ps},{detail}\n")
             if event != "dac":
                 self._record.flush()
 
@@ -393,6 +466,13 @@ class EmulatedParams:
         "", description="CSV record of what reached the emulated valve (empty: none)",
         read_only=True,
     )
+    pair_file: str = param(
+        "", read_only=True,
+        description=(
+            "with pair.enabled: the pair's parameter file for the two-valve emulator "
+            "(empty: the shipped knee, config/knee_pair.yaml's)"
+        ),
+    )
 
 
 class EmulatedBackend(SerialBackend):
@@ -401,18 +481,25 @@ class EmulatedBackend(SerialBackend):
 
     The emulator runs in its own process, exactly as ``pma-epsmc emulate``
     would, so killing the driver still leaves the emulated firmware to vent.
+    ``pair``: the two-valve board of the pair of ``pair_file`` (empty: the
+    shipped knee), ``pma-epsmc emulate --pair``.
     """
 
     name = "emulated"
     groups = {"serial": SerialParams, "emulated": EmulatedParams}
 
-    def __init__(self, params: SerialParams, rig_file: str = "", record: str = "") -> None:
+    def __init__(
+        self, params: SerialParams, rig_file: str = "", record: str = "", pair: bool = False,
+        pair_file: str = "",
+    ) -> None:
         super().__init__(params, port="(emulator not started)")
         self._options = [
             "--timeout-ms", str(max(1, round(params.firmware_timeout * 1e3))),
             "--parent", str(os.getpid()),
         ]
-        if rig_file:
+        if pair:
+            self._options += ["--pair", *([pair_file] if pair_file else [])]
+        elif rig_file:
             self._options += ["--rig", rig_file]
         if record:
             self._options += ["--record", record]
@@ -420,8 +507,9 @@ class EmulatedBackend(SerialBackend):
 
     @classmethod
     def from_params(cls, params: "DriverParams") -> "EmulatedBackend":
-        """Return the backend on an emulator of ``emulated.*``, linked by ``serial.*``."""
-        return cls(params.serial, params.emulated.rig_file, params.emulated.record)
+        """Return the backend on an emulator of ``emulated.*`` (a pair's with ``pair.enabled``)."""
+        e = params.emulated
+        return cls(params.serial, e.rig_file, e.record, params.pair.enabled, e.pair_file)
 
     def open(self) -> None:
         """Start the emulator, then open its port as the serial backend does."""
@@ -451,9 +539,16 @@ class Event(NamedTuple):
 
     t: float  # monotonic time [s] (the same clock in every process of this machine)
     event: str  # start, hello, arm, dac, vent, timeout, fault, stop
-    code: int  # DAC code after the event
-    pressure: float  # pressure command the valve got [Pa]
+    code: int  # (first) valve's DAC code after the event
+    pressure: float  # pressure command the (first) valve got [Pa]
     detail: str
+    codes: tuple[int, ...] = ()  # every valve's code (empty: ``code`` is the only one)
+    pressures: tuple[float, ...] = ()  # every valve's pressure command [Pa]
+
+    @property
+    def vented(self) -> bool:
+        """Tell whether every valve is at the vent code."""
+        return all(c == VENT_CODE for c in self.codes or (self.code,))
 
 
 def read_record(path: Union[str, Path]) -> list[Event]:
@@ -461,19 +556,21 @@ def read_record(path: Union[str, Path]) -> list[Event]:
     events = []
     for line in Path(path).read_text(encoding="utf-8").splitlines():
         t, event, code, pressure, detail = line.split(",", 4)
-        events.append(Event(float(t), event, int(code), float(pressure), detail))
+        codes = tuple(int(c) for c in code.split())
+        pressures = tuple(float(p) for p in pressure.split())
+        events.append(Event(float(t), event, codes[0], pressures[0], detail, codes, pressures))
     return events
 
 
 def vented_at(events: list[Event], after: float) -> Optional[float]:
     """
-    When the valve was vented for good, at or after ``after``; None if it is driven.
+    When the valve (every valve) was vented for good, at or after ``after``; None if driven.
 
     ``after`` itself if the valve was already vented then and stayed so.
     """
     since: Optional[float] = None
     for e in events:
-        if e.event in VENTING_EVENTS or e.code == VENT_CODE:
+        if e.event in VENTING_EVENTS or e.vented:
             since = e.t if since is None else since
         elif e.event == "dac":
             since = None

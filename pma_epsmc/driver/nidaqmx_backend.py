@@ -2,7 +2,8 @@
 Current NI boards through NI's ``nidaqmx`` package (the optional ``nidaqmx`` extra).
 
 Two tasks: one analog input channel for the sensor, one analog output channel
-for the valve, each a single on-demand sample per call.  With ``hw_timed``
+for the valve (two for an antagonistic pair, ``ao_channel2``: both in the one
+output task, written together), each a single on-demand sample per call.  With ``hw_timed``
 the input runs hardware-timed single point at ``1 / period`` and each read
 first waits for the board's sample clock (on boards and platforms that
 support it), so the hardware paces the loop.  Like comedi, a DAQmx rig keeps
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib
-from typing import Any, TYPE_CHECKING
+from typing import Any, Sequence, TYPE_CHECKING
 
 from pma_epsmc.driver.backend import Backend, BackendError, BackendUnavailable
 from pma_epsmc.driver.chain import Dac
@@ -41,6 +42,13 @@ class NidaqmxParams:
     )
     ao_channel: str = param(
         "Dev1/ao0", description="valve output (physical channel)", read_only=True
+    )
+    ao_channel2: str = param(
+        "", read_only=True,
+        description=(
+            "second valve output (physical channel, same range): an antagonistic pair's "
+            "antagonist (pair.enabled); empty: none"
+        ),
     )
     ao_min: float = param(0.0, -10.0, 10.0, "lowest valve voltage", "V", read_only=True)
     ao_max: float = param(5.0, -10.0, 10.0, "highest valve voltage", "V", read_only=True)
@@ -87,6 +95,9 @@ class NidaqmxBackend(Backend):
         self._ai: Any = None
         self._ao: Any = None
         self.late = 0
+        #: The AO channel of each valve, the first valve's first.
+        self.ao_channels = tuple(c for c in (params.ao_channel, params.ao_channel2) if c)
+        self.valve_channels = len(self.ao_channels)
 
     @classmethod
     def from_params(cls, params: "DriverParams") -> "NidaqmxBackend":
@@ -121,9 +132,10 @@ class NidaqmxBackend(Backend):
                     sample_mode=constants.AcquisitionType.HW_TIMED_SINGLE_POINT,
                 )
             self._ao = ni.Task()
-            chan = self._ao.ao_channels.add_ao_voltage_chan(
-                p.ao_channel, min_val=p.ao_min, max_val=p.ao_max
-            )
+            chan, *_ = [
+                self._ao.ao_channels.add_ao_voltage_chan(name, min_val=p.ao_min, max_val=p.ao_max)
+                for name in self.ao_channels
+            ]
             bits = int(round(chan.ao_resolution))
             self._dac = Dac(chan.ao_dac_rng_low, chan.ao_dac_rng_high, (1 << bits) - 1)
             self._ai.start()
@@ -146,19 +158,24 @@ class NidaqmxBackend(Backend):
             raise BackendError("nidaqmx: not open") from exc
 
     def write_valve_voltage(self, volts: float) -> None:
-        """Write the voltage of the highest DAC code not above ``volts``."""
+        """Write the highest DAC code not above ``volts`` on the first valve, vent any other."""
+        self.write_valve_voltages([volts] + [self.vent_volts] * (self.valve_channels - 1))
+
+    def write_valve_voltages(self, volts: Sequence[float]) -> None:
+        """Write every valve's channel in one sample of the output task, the first's first."""
+        self.check_channels(volts)
         ni = self._module()
-        value = self.dac.volts(self.dac.code(volts))
+        values = [self.dac.volts(self.dac.code(v)) for v in volts]
         try:
-            self._ao.write(value)
+            self._ao.write(values if len(values) > 1 else values[0])
         except ni.errors.Error as exc:
-            raise BackendError(f"NI-DAQmx write {self.params.ao_channel}: {exc}") from exc
+            raise BackendError(f"NI-DAQmx write {', '.join(self.ao_channels)}: {exc}") from exc
         except AttributeError as exc:
             raise BackendError("nidaqmx: not open") from exc
 
     def vent(self) -> None:
-        """Write the vent voltage."""
-        self.write_valve_voltage(self.vent_volts)
+        """Write the vent voltage on every valve's channel."""
+        self.write_valve_voltages([self.vent_volts] * self.valve_channels)
 
     def close(self) -> None:
         """Vent (best effort) and close both tasks."""
@@ -182,7 +199,8 @@ class NidaqmxBackend(Backend):
     def status(self) -> dict[str, Any]:
         """Channels and late sample clocks for the diagnostics."""
         p = self.params
-        return {"ai": p.ai_channel, "ao": p.ao_channel, "late_sample_clocks": self.late}
+        return {"ai": p.ai_channel, "ao": ", ".join(self.ao_channels),
+                "late_sample_clocks": self.late}
 
 
 def _terminal(kinds: Any, name: str) -> Any:

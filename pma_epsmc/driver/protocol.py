@@ -13,6 +13,12 @@ Frame (little-endian)::
 len and payload.  ``seq`` counts the frames each side sends (wrapping); the
 device reports the last host ``seq`` it accepted in every sample, which is how
 the host sees late or lost commands.
+
+A board may drive two valves (an antagonistic pair): its INFO says how many,
+its COMMAND takes one DAC code per valve and its SAMPLE reports the second
+valve's code after the first's fields.  A one-valve board's frames (INFO
+without ``valves``, SAMPLE without ``dac2``, COMMAND of one code) are the
+same protocol, read with the absent fields at their defaults.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 import struct
-from typing import NamedTuple, TypeVar, Union
+from typing import NamedTuple, Sequence, TypeVar, Union
 
 SYNC = b"\xa5\x5a"
 VERSION = 1
@@ -165,6 +171,7 @@ class Info(NamedTuple):
     dac_max_uv: int
     period_us: int
     timeout_ms: int
+    valves: int = 1  # valve outputs (absent from a one-valve board's INFO)
 
 
 class Sample(NamedTuple):
@@ -176,6 +183,7 @@ class Sample(NamedTuple):
     flags: int  # Flag bits
     ack_seq: int  # last host seq accepted
     rx_errors: int  # bad frames the device received (wrapping u8)
+    dac2: int = 0  # second valve's DAC code (absent from a one-valve board's SAMPLE)
 
 
 class Ack(NamedTuple):
@@ -196,23 +204,37 @@ Message = Union[Info, Sample, Ack, Nak]
 
 #: Payload layout of each device message (struct format, little-endian).
 STRUCTS: dict[type, struct.Struct] = {
-    Info: struct.Struct("<BBBiiiiIH"),
-    Sample: struct.Struct("<IHHBHB"),
+    Info: struct.Struct("<BBBiiiiIHB"),
+    Sample: struct.Struct("<IHHBHBH"),
     Ack: struct.Struct("<BH"),
     Nak: struct.Struct("<BH"),
+}
+#: The same of a one-valve board, whose INFO and SAMPLE end before the last field.
+ONE_VALVE: dict[type, struct.Struct] = {
+    cls: struct.Struct(s.format[:-1]) for cls, s in STRUCTS.items() if cls in (Info, Sample)
 }
 _U16 = struct.Struct("<H")
 
 M = TypeVar("M", Info, Sample, Ack, Nak)
 
 
-def pack(message: Message) -> bytes:
-    """Payload bytes of an INFO, SAMPLE, ACK or NAK message."""
-    return STRUCTS[type(message)].pack(*message)
+def pack(message: Message, one_valve: bool = False) -> bytes:
+    """Payload bytes of an INFO, SAMPLE, ACK or NAK message (``one_valve``: the short form)."""
+    s = STRUCTS[type(message)]
+    s = ONE_VALVE.get(type(message), s) if one_valve else s
+    return s.pack(*message[:len(s.format) - 1])  # one field per format letter after "<"
 
 
 def unpack(cls: type[M], payload: bytes) -> M:
-    """Parse the payload of message type ``cls``; raises ValueError on a wrong length."""
+    """
+    Parse the payload of message type ``cls``; raises ValueError on a wrong length.
+
+    A one-valve board's INFO or SAMPLE (:data:`ONE_VALVE`) reads with the
+    absent last field at its default (``valves`` 1, ``dac2`` 0).
+    """
+    short = ONE_VALVE.get(cls)
+    if short is not None and len(payload) == short.size:
+        return cls(*short.unpack(payload))
     return cls(*_unpack(STRUCTS[cls], payload, cls.__name__))
 
 
@@ -222,8 +244,20 @@ def pack_u16(value: int) -> bytes:
 
 
 def unpack_u16(payload: bytes) -> int:
-    """Parse a COMMAND or ARM payload; raises ValueError on a wrong length."""
+    """Parse an ARM (or a one-valve COMMAND) payload; raises ValueError on a wrong length."""
     return _unpack(_U16, payload, "u16")[0]
+
+
+def pack_codes(codes: Sequence[int]) -> bytes:
+    """COMMAND payload: one DAC code per valve, the first valve's first."""
+    return b"".join(_U16.pack(c) for c in codes)
+
+
+def unpack_codes(payload: bytes) -> tuple[int, ...]:
+    """Parse a COMMAND payload of one or more codes; ValueError on an odd or empty one."""
+    if not payload or len(payload) % _U16.size:
+        raise ValueError(f"COMMAND payload of {len(payload)} bytes: not one u16 per valve")
+    return tuple(c for (c,) in _U16.iter_unpack(payload))
 
 
 def _unpack(s: struct.Struct, payload: bytes, what: str) -> tuple:

@@ -8,6 +8,11 @@ valve is disabled the backend sends heartbeats so the link stays supervised.
 Anything the link does wrong beyond the configured tolerance raises
 :class:`.backend.BackendError`: silence, late acknowledgements, corrupted frames,
 the board venting on its own timeout, a port that disappears.
+
+A board with two valves (an antagonistic pair) says so in its INFO: the
+backend then has two :attr:`~.backend.Backend.valve_channels` and writes both
+codes in one COMMAND (:meth:`SerialBackend.write_valve_voltages`); VENT and
+the board's own timeout vent both.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import collections
 from dataclasses import dataclass
 import threading
 import time
-from typing import Any, Callable, Optional, TYPE_CHECKING
+from typing import Any, Callable, Optional, Sequence, TYPE_CHECKING
 
 from pma_epsmc.driver import protocol as P
 from pma_epsmc.driver.backend import Backend, BackendError, BackendUnavailable, SelfVented
@@ -147,6 +152,7 @@ class SerialBackend(Backend):
         self.info = info
         self.period = info.period_us * 1e-6
         self._dac = Dac(info.dac_min_uv * 1e-6, info.dac_max_uv * 1e-6, (1 << info.dac_bits) - 1)
+        self.valve_channels = info.valves
         self._adc = Dac(info.adc_min_uv * 1e-6, info.adc_max_uv * 1e-6, (1 << info.adc_bits) - 1)
 
     def enable(self) -> None:
@@ -227,13 +233,21 @@ class SerialBackend(Backend):
             )
 
     def write_valve_voltage(self, volts: float) -> None:
-        """Send the DAC code of ``volts`` (the highest code not above it)."""
+        """Send the (first) valve's DAC code of ``volts`` (the highest code not above it)."""
+        self._command([volts])
+
+    def write_valve_voltages(self, volts: Sequence[float]) -> None:
+        """Send every valve's DAC code in one COMMAND, the first valve's first."""
+        self.check_channels(volts)
+        self._command(volts)
+
+    def _command(self, volts: Sequence[float]) -> None:
         if self._arm_seq is None:
             raise BackendError("valve written while disabled")
-        self._send(P.Type.COMMAND, P.pack_u16(self.dac.code(volts)))
+        self._send(P.Type.COMMAND, P.pack_codes([self.dac.code(v) for v in volts]))
 
     def vent(self) -> None:
-        """Send VENT: the board vents and disarms the valve."""
+        """Send VENT: the board vents and disarms the valve (every valve)."""
         self._arm_seq = None
         self._send(P.Type.VENT)
 

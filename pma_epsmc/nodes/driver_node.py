@@ -49,7 +49,10 @@ antagonist) commanded on ``pressure_command/agonist`` and
 its own command watchdog; every vent is of both
 (:class:`~pma_epsmc.driver.supervisor.DriverSupervisor` with two channels).
 It needs a backend with two valve outputs (``Backend.valve_channels``):
-configure fails on one with fewer, which every shipped backend is so far.
+comedi with ``comedi.ao_channel2``, NI-DAQmx with ``nidaqmx.ao_channel2``, a
+serial board whose INFO says two valves (``pma-epsmc emulate --pair``; the
+``emulated`` backend starts that one with ``pair.enabled``); configure fails
+on one with fewer (docs/wiring.md, "Antagonistic pair").
 
 SIGKILL leaves no chance to vent: the serial board's firmware timeout does it
 (``serial.firmware_timeout``); comedi and NI-DAQmx rigs need a hardware relief
@@ -224,12 +227,13 @@ class DriverNode(LifecycleNode):
             self.set_parameters([Parameter("sensor.offset", value=offset)])
             self.get_logger().info(f"sensor zero {offset:.5f} V from {zero_file}")
         backend = self._make_backend(self.cfg)
+        backend.open()  # vented; a serial board says how many valves it drives only now
         if backend.valve_channels < self.channels:
+            backend.close()
             raise BackendError(
                 f"{backend.name} drives {backend.valve_channels} valve channel(s); "
                 f"pair.enabled needs {self.channels}"
             )
-        backend.open()
         with self._lock:
             cfg = self.cfg
             backend.retune(cfg)  # changes accepted while it opened
