@@ -47,7 +47,6 @@ from pma_epsmc.driver.serial_backend import SerialBackend, SerialParams
 from pma_epsmc.params.files import SOURCE_ROOT
 from pma_epsmc.params.spec import param
 from pma_epsmc.sim.pair import SimPair
-from pma_epsmc.sim.rig import SimRig
 
 if TYPE_CHECKING:
     from pma_epsmc.driver.config import DriverParams
@@ -158,7 +157,7 @@ class Firmware:
 
     @property
     def code(self) -> int:
-        """Return the first valve's DAC code (the one-valve board's only one)."""
+        """Return the DAC code of the first valve, the one-valve board's only one."""
         return self.codes[0]
 
     def pressure(self, code: int) -> float:
