@@ -3,6 +3,9 @@
 #   pma-epsmc run sim --ros-args --params-file config/knee_pair.yaml
 #   pma-epsmc run controller --ros-args --params-file config/knee_pair.yaml
 #   pma-epsmc run reference --ros-args --params-file config/knee_pair.yaml
+# or, instead of the sim, the driver on the pair's two-valve board (docs/wiring.md,
+# "Antagonistic pair"; backend emulated: the emulator of that board, started by the driver):
+#   pma-epsmc run driver --ros-args --params-file config/knee_pair.yaml
 # Offline: pma_epsmc.sim.pair.PairParams.load(path) reads the sim's pair.* (test/test_pair.py
 # checks that it equals PairParams(): the code's defaults are this knee).
 #
@@ -70,6 +73,18 @@
         adc_bits: 14
         noise_std: 0.0
         offset: 1.0
+# Driver: both valves (pressure_command/agonist, pressure_command/antagonist), the angle on
+#   joint_state through the pulley (the board's sensor reads the arc radius * q on the GA-75's
+#   calibration, sensor.* defaults).
+/**/driver:
+  ros__parameters:
+    joint_name: knee
+    autostart: true
+    joint:
+      kind: revolute
+      radius: 0.02
+    pair:
+      enabled: true
 /**/controller:
   ros__parameters:
     joint_name: knee

@@ -17,7 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Options of ``pma-epsmc emulate``."""
     parser.add_argument("--rig", type=Path, help="rig parameter file (default: pma-bench-v1)")
     parser.add_argument(
-        "--pair", type=Path, nargs="?", const=Path(""), default=None, metavar="FILE",
+        "--pair", nargs="?", const="", default=None, metavar="FILE",
         help="a two-valve board on an antagonistic pair (FILE: its parameters, e.g. "
              "config/knee_pair.yaml; none: the shipped knee)",
     )
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     sim: Union[SimPair, SimRig]
     rig: BoardRig
     if args.pair is not None:
-        sim = SimPair(PairParams.load(args.pair) if str(args.pair) else PairParams())
+        sim = SimPair(PairParams.load(args.pair) if args.pair else PairParams())
         rig, valves = PairBoardRig(sim), 2
     else:
         sim = rig = SimRig(RigParams.load(args.rig) if args.rig else RigParams())

@@ -111,7 +111,7 @@ class PairBoardRig:
 
 class Firmware:
     """
-    The board's protocol and safety logic around a :class:`~pma_epsmc.sim.rig.SimRig`.
+    The board's protocol and safety logic around a simulated rig (:class:`BoardRig`).
 
     Parameters
     ----------
