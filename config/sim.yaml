@@ -11,6 +11,7 @@
     resend_period: 0.1
     external_force: 0.0
     hold: false
+    patient_torque: 0.0
     diagnostics_period: 1.0
     joint:
       kind: prismatic

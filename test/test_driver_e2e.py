@@ -293,8 +293,8 @@ def test_host_stall_while_driving_is_vented_by_the_board_and_latches(make_loop):
 def test_interrupted_driver_vents_at_once(make_loop, sig):
     loop = make_loop()
     assert loop.wait(lambda: loop.driven(0.9 * P_MAX))
+    t_sig = time.monotonic()  # before the signal: the driver may vent before this process runs on
     loop.driver.send_signal(sig)
-    t_sig = time.monotonic()
     assert loop.driver.wait(10.0) == 0, loop.log()
     assert loop.vented_within(t_sig, PERIOD)
     # The driver vented (commands in flight may land first), not the firmware's timeout.  The

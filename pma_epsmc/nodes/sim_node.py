@@ -24,7 +24,9 @@ An antagonistic pair (``pair.enabled: true``): the node simulates
 and takes one command per valve on ``pressure_command/agonist`` and
 ``pressure_command/antagonist`` (each valve holds its last command); in
 lockstep a step needs both answers to the pending sample.  ``~/true_state``
-then holds :data:`PAIR_TRUE_FIELDS`.
+then holds :data:`PAIR_TRUE_FIELDS`.  The live ``patient_torque`` [N m] is the
+patient's torque on the pair's joint (a push, e.g. against the interaction
+limits), in force from the next period on.
 
 The rig comes from ``rig_file``; ``plant.kind`` is declared first, then the
 rest of the rig with that kind's parameters under ``plant.*`` (a kind other
@@ -164,8 +166,9 @@ class SimNode(Node):
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     def _apply_disturbance(self) -> None:
-        if self.pair is not None:
-            return  # external_force and hold are the single muscle's
+        if self.pair is not None:  # external_force and hold are the single muscle's
+            self.pair.patient_torque = self.cfg.patient_torque
+            return
         self.rig.external_force = self.cfg.external_force
         self.rig.hold = self.cfg.hold
 

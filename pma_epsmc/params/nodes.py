@@ -183,6 +183,11 @@ class SimNodeConfig:
         0.0, -1e4, 1e4, "external force on the muscle, positive toward contraction", "N"
     )
     hold: bool = param(False, description="hold the joint rigidly where it is (a patient)")
+    patient_torque: float = param(
+        0.0, -1e3, 1e3,
+        "antagonistic pair (pair.enabled): the patient's torque on the joint, positive towards "
+        "flexion (external_force and hold are the single muscle's)", "N m",
+    )
     diagnostics_period: float = param(
         1.0, 0.05, 60.0, "period of /diagnostics", "s", read_only=True
     )
