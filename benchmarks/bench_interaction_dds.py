@@ -4,11 +4,12 @@ Interaction limits over DDS: a patient pushing against the knee beyond the torqu
 The sim (the antagonistic knee of config/knee_pair.yaml, real time) and the
 controller (the same file: EPSMC with its tuned gains; ``interaction.tau_max``
 8 N m, ``comply``, every sample on ``~/state``) run as processes on the default
-scheduler, the controller first (the sim's knee, its muscles vented, falls from
-``q_init`` as soon as the sim runs: a controller that starts late meets it
-swinging); this process holds the recorder, the set-point (30 deg on
-``reference``, republished at 50 Hz from 2 s after the loop closed: the
-co-contraction level charges the pair meanwhile) and the push: once the knee has
+scheduler, the controller first with its hold (30 deg, a trajectory on
+``reference_trajectory``) before the sim's first sample: the sim's knee, its
+muscles vented, falls from ``q_init`` as soon as the sim runs, and a controller
+without a reference holds where the knee is, so one that starts late, or without
+the hold, meets it swinging and chatters (the oscillation supervisor stops it).
+This process holds the recorder, the hold and the push: once the knee has
 held 30 deg for 4 s, the sim's live ``patient_torque`` is set to -15 N m
 (towards extension) for 1 s, then 0, as the offline run of bench_interaction.py
 pushes.  ``--lockstep``: the sim steps on the controller's answers and the
@@ -54,17 +55,18 @@ import threading
 import time
 from typing import Any, Callable, Optional
 
+from builtin_interfaces.msg import Duration
 import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
-from trajectory_msgs.msg import JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pma_epsmc.control.interaction import joint_torque
 from pma_epsmc.control.model import PmaModel
 from pma_epsmc.control.transmission import Transmission
-from pma_epsmc.nodes.common import make_executor, spin_until
+from pma_epsmc.nodes.common import EVENT_QOS, from_sec, make_executor, spin_until
 from pma_epsmc.nodes.controller_node import STATE_FIELDS
 from pma_epsmc.nodes.demo import default_domain_id, Nodes
 from pma_epsmc.nodes.recorder import Recorder
@@ -76,7 +78,7 @@ from pma_epsmc.sim.pair import PairParams
 KNEE = require_share_file("config/knee_pair.yaml")
 HOLD = math.radians(30.0)
 PUSH, TAU_MAX = -15.0, 8.0  # N m
-T_CHARGE, T_SETTLE, PUSH_TIME, T_AFTER = 2.0, 4.0, 1.0, 3.0  # s
+T_SETTLE, PUSH_TIME, T_AFTER = 4.0, 1.0, 3.0  # s
 BAND = math.radians(0.5)
 TOPICS = {
     "/joint_state": "sensor_msgs/msg/JointState",
@@ -102,11 +104,8 @@ class Operator:
         rclpy.init(context=self.ctx, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("operator", context=self.ctx)
-        pub = self.node.create_publisher(JointTrajectoryPoint, "reference", 10)
-        #: Whether the set-point is streamed (not before the pair is charged).
-        self.holding = False
-        self.node.create_timer(0.02, lambda: self.holding and pub.publish(
-            JointTrajectoryPoint(positions=[HOLD])))
+        self.trajectory = self.node.create_publisher(
+            JointTrajectory, "reference_trajectory", EVENT_QOS)
         self.clients = {name: AsyncParameterClient(self.node, f"/{name}")
                         for name in ("sim", "controller")}
         self.executor = make_executor(self.ctx)
@@ -115,6 +114,12 @@ class Operator:
         self.thread = threading.Thread(
             target=spin_until, args=(self.executor, self._stop, self.ctx), daemon=True)
         self.thread.start()
+
+    def hold(self) -> None:
+        """Send the controller the hold at 30 deg, as a trajectory (a minute of it)."""
+        self.trajectory.publish(JointTrajectory(joint_names=["knee"], points=[
+            JointTrajectoryPoint(positions=[HOLD], time_from_start=from_sec(t, Duration))
+            for t in (0.0, 60.0)]))
 
     def set(self, node: str, name: str, value: float, timeout: float = 5.0) -> int:
         """Set parameter ``name`` of ``node``; return when it was accepted [ns, system clock]."""
@@ -176,12 +181,16 @@ def run(domain: int, logs: Path, lockstep: bool = False) -> dict[str, Any]:
             "-p", "state_decimation:=1", "-p", "diagnostics_period:=0.05"])
         # The controller first: the sim's knee, its muscles vented, falls from q_init as
         # soon as it runs; a controller that starts late meets it swinging.
-        wait(lambda: rec.count("/diagnostics") > 0, nodes, 30.0, "the controller up")
+        # and the hold before the first sample: without a reference the law holds where
+        # the knee is, and the knee, its muscles vented, falls while the pair charges
+        wait(lambda: operator.trajectory.get_subscription_count() > 0, nodes, 30.0,
+             "the controller up")
+        operator.hold()
+        wait(lambda: diagnostics_values(rec.messages("/diagnostics"), "/controller:").get(
+            "reference") == "trajectory", nodes, 30.0, "the hold taken")
         nodes.start("sim", knee + (["-p", "lockstep:=true"] if lockstep else []))
         wait(lambda: rec.count("/pressure_command/agonist") > 100, nodes, 30.0,
              "the loop closed")
-        time.sleep(T_CHARGE)  # the controller holds where the knee is while the pair charges
-        operator.holding = True
         time.sleep(T_SETTLE)
         if oscillation_trips(rec):
             raise RuntimeError("the oscillation supervisor stopped the law before the push: "

@@ -6,8 +6,9 @@ controller (on the sim's ``/clock``, ``interaction.tau_max`` 8 N m) in this
 process, domain 88; the knee holds 30 deg for 3 s of sim time, within the limit;
 then the sim's live ``patient_torque`` pushes towards extension with 15 N m for
 1 s of sim time.  The limit's reaction (``comply``) is counted on ``/diagnostics`` and
-no command on either valve's topic leaves the valve range.  How fast it reacts is
-benchmarks/bench_interaction_dds.py's (BENCHMARKS.md section 12), not a test's.
+no command on either valve's topic leaves the valve range.  How fast it reacts, and
+what follows the release, are benchmarks/bench_interaction_dds.py's (BENCHMARKS.md
+section 12), not a test's.
 """
 
 import math
@@ -65,6 +66,8 @@ def test_a_push_beyond_the_torque_limit_is_complied_with_inside_the_valve_range(
     assert values["interaction_reaction"] == "comply"
     wait_for(lambda: sim_time(truth) >= t_push + 1.0, "1 s of the push", timeout=60.0)
     assert graph.set_params("/sim", patient_torque=0.0)[0].successful
-    assert graph.diag(NODE)["oscillations"] == "0"
+    q, t = PAIR_TRUE_FIELDS.index("q"), PAIR_TRUE_FIELDS.index("t")
+    pushed = [m.position[q] for m in list(truth) if m.position[t] > t_push]
+    assert min(pushed) < math.radians(29.0)  # the knee yielded to the push (comply)
     pressures = [m.fluid_pressure for topic in commands for m in list(topic)]
     assert pressures and VALVE.p_min <= min(pressures) and max(pressures) <= VALVE.p_max
