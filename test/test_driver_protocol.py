@@ -3,7 +3,8 @@
 import pytest
 
 from pma_epsmc.driver import protocol as P
-from pma_epsmc.driver.emulator import DAC, Event, Firmware, VENT_CODE, vented_at
+from pma_epsmc.driver.emulator import DAC, Event, Firmware, PairBoardRig, VENT_CODE, vented_at
+from pma_epsmc.sim.pair import SimPair
 from pma_epsmc.sim.rig import SimRig
 
 
@@ -69,8 +70,9 @@ def test_oversized_payload_cannot_be_encoded():
 class Host:
     """The host side of a conversation with :class:`Firmware`, in one process."""
 
-    def __init__(self, timeout_ms=100):
-        self.fw = Firmware(SimRig(), timeout_ms)
+    def __init__(self, timeout_ms=100, valves=1):
+        rig = PairBoardRig(SimPair()) if valves == 2 else SimRig()
+        self.fw = Firmware(rig, timeout_ms, valves=valves)
         self.decoder = P.Decoder()
         self.seq = 0
         self.t = 0.0

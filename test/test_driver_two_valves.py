@@ -8,7 +8,8 @@ library boundaries (test_driver_backends.py's).  No ROS.
 
 import pytest
 import serial
-from test_driver_backends import fake_nidaqmx, FakeLibcomedi
+from test_driver_backends import fake_nidaqmx, FakeLibcomedi, SlowHostPort
+from test_driver_protocol import Host
 
 from pma_epsmc.driver import protocol as P
 from pma_epsmc.driver.backend import BackendError
@@ -49,45 +50,23 @@ def test_two_valve_info_and_sample_round_trip():
     assert P.unpack(P.Sample, P.pack(sample)) == sample
 
 
-class Board:
-    """A host's frames to :class:`Firmware` on a fake clock, one period per :meth:`tick`."""
-
-    def __init__(self, valves=2, timeout_ms=100):
-        rig = PairBoardRig(SimPair()) if valves == 2 else SimRig()
-        self.fw = Firmware(rig, timeout_ms, valves=valves)
-        self.decoder = P.Decoder()
-        self.seq = 0
-        self.t = 0.0
-
-    def send(self, ftype, payload=b""):
-        self.seq += 1
-        return self.decoder.feed(self.fw.receive(P.encode(ftype, self.seq, payload), self.t))
-
-    def tick(self):
-        self.t += PERIOD
-        (frame,) = self.decoder.feed(self.fw.tick(self.t))
-        return frame
-
-    def sample(self):
-        return P.unpack(P.Sample, self.tick().payload)
-
-
 def test_one_valve_firmware_sends_the_one_valve_frames():
-    b = Board(valves=1)
+    b = Host(valves=1)
     (info,) = b.send(P.Type.HELLO)
-    assert (len(info.payload), len(b.tick().payload)) == (25, 12)
+    (sample,) = b.decoder.feed(b.fw.tick(PERIOD))
+    assert (len(info.payload), len(sample.payload)) == (25, 12)
 
 
 def test_two_valve_board_says_two_valves():
-    (info,) = Board().send(P.Type.HELLO)
+    (info,) = Host(valves=2).send(P.Type.HELLO)
     assert P.unpack(P.Info, info.payload).valves == 2
 
 
 def test_a_command_of_two_codes_sets_both_valves():
-    b = Board()
+    b = Host(valves=2)
     b.send(P.Type.ARM, P.pack_u16(100))
     b.send(P.Type.COMMAND, P.pack_codes([2000, 1500]))
-    s = b.sample()
+    s = b.tick()
     assert (s.dac, s.dac2) == (2000, 1500)
     assert b.fw.rig.pair.p_command == pytest.approx(
         (b.fw.pressure(2000), b.fw.pressure(1500)), abs=1.0e3
@@ -95,16 +74,16 @@ def test_a_command_of_two_codes_sets_both_valves():
 
 
 def test_a_one_code_command_on_a_two_valve_board_vents_the_second():
-    b = Board()
+    b = Host(valves=2)
     b.send(P.Type.ARM, P.pack_u16(100))
     b.send(P.Type.COMMAND, P.pack_codes([2000, 1500]))
     b.send(P.Type.COMMAND, P.pack_u16(1800))  # a one-valve host
-    s = b.sample()
+    s = b.tick()
     assert (s.dac, s.dac2) == (1800, VENT_CODE)
 
 
 def test_two_codes_to_a_one_valve_board_are_refused():
-    b = Board(valves=1)
+    b = Host(valves=1)
     b.send(P.Type.ARM, P.pack_u16(100))
     (nak,) = b.send(P.Type.COMMAND, P.pack_codes([2000, 1500]))
     assert P.unpack(P.Nak, nak.payload).reason == P.NakReason.BAD_LENGTH
@@ -113,10 +92,10 @@ def test_two_codes_to_a_one_valve_board_are_refused():
 
 @pytest.mark.parametrize("cause", ["vent", "hello", "timeout", "power off"])
 def test_every_vent_of_the_board_vents_both_valves(cause):
-    b = Board(timeout_ms=20)
+    b = Host(20, valves=2)
     b.send(P.Type.ARM, P.pack_u16(20))
     b.send(P.Type.COMMAND, P.pack_codes([2000, 1500]))
-    b.sample()
+    b.tick()
     if cause == "vent":
         b.send(P.Type.VENT)
     elif cause == "hello":
@@ -127,13 +106,13 @@ def test_every_vent_of_the_board_vents_both_valves(cause):
     else:
         b.fw.power_off(b.t)
     assert b.fw.codes == [VENT_CODE, VENT_CODE]
-    s = b.sample()
+    s = b.tick()
     assert (s.dac, s.dac2) == (VENT_CODE, VENT_CODE) and not s.flags & P.Flag.ARMED
 
 
 def test_the_pair_boards_sensor_reads_the_arc_length_on_the_pulley():
-    b = Board()
-    s = b.sample()
+    b = Host(valves=2)
+    s = b.tick()
     pair = b.fw.rig.pair
     arc = pair.params.joint.radius * pair.q
     assert s.adc * 5.0 / 0xFFFF == pytest.approx(0.5 + arc / 0.03, abs=1e-3)
@@ -151,41 +130,22 @@ def test_a_record_of_two_valves_reads_back_and_is_vented_only_when_both_are(tmp_
 # --- the serial backend on the two-valve board --------------------------------------------
 
 
-class PairBoardPort:
+class PairBoardPort(SlowHostPort):
     """
     FAKE pyserial port on the emulated two-valve :class:`Firmware`, in lockstep.
 
-    Each read runs the board one period on the host's clock (``now``): the
-    same lockstep as test_driver_backends.py's SlowHostPort, on the pair.
+    test_driver_backends.py's :class:`SlowHostPort` (each read runs the board one
+    period on the host's clock, ``now``) on the pair's board.
     """
 
     valves = 2
     last: "PairBoardPort"
 
     def __init__(self, *args, **kwargs):
-        PairBoardPort.last = self
+        super().__init__()
+        type(self).last = self
         rig = PairBoardRig(SimPair()) if self.valves == 2 else SimRig()
         self.fw = Firmware(rig, timeout_ms=100, valves=self.valves)
-        self.now = 0.0
-        self.waiting = b""
-
-    @property
-    def in_waiting(self):
-        return len(self.waiting)
-
-    def reset_input_buffer(self):
-        self.waiting = b""
-
-    def write(self, data):
-        self.waiting += self.fw.receive(data, self.now)
-
-    def read(self, size):
-        out, self.now = self.waiting, self.now + PERIOD
-        self.waiting = self.fw.tick(self.now)
-        return out
-
-    def close(self):
-        pass
 
 
 class OneValveBoardPort(PairBoardPort):
@@ -360,7 +320,7 @@ def test_nidaqmx_without_a_second_channel_writes_one_value():
 
 
 def test_a_dac_code_above_the_range_is_capped_on_both_valves():
-    b = Board()
+    b = Host(valves=2)
     b.send(P.Type.ARM, P.pack_u16(100))
     b.send(P.Type.COMMAND, P.pack_codes([0xFFFF, 0xFFFF]))
     assert b.fw.codes == [DAC.maxcode, DAC.maxcode]
