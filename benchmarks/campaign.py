@@ -1366,25 +1366,83 @@ def bad_trajectory(make: Callable[[float], JointTrajectory], reason: str) -> Run
 
 
 def big_trajectory(points: int) -> Run:
-    """Send a valid trajectory of ``points`` knots 1 ms apart (slow, inside the workspace)."""
+    """
+    Send a valid trajectory of ``points`` knots 1 ms apart (slow, inside the workspace).
+
+    From a process of its own (:func:`send_trajectory`), as another node of a
+    system would: published from the probe, the message's conversion and copy
+    hold the probe's GIL for up to 0.3 s (100 000 points) and its feed, the
+    controller's sensor, stalls with it, which is not what the kind tries.
+    """
     def run(rig: ControllerRig, trial: Trial) -> None:
         t_build = mono()
-        msg = JointTrajectory()
-        point = JointTrajectoryPoint
-        msg.points = [point(positions=[SETPOINT + 0.003 * math.sin(0.002 * k)],
-                            time_from_start=from_sec(k * 1e-3, Duration)) for k in range(points)]
-        trial.note(f"{points} points built in {mono() - t_build:.1f} s")
-        before = rig.count(BAD_TRAJECTORY)
-        rig.trajectories.publish(msg)
-        wait_until(lambda: rig.count(BAD_TRAJECTORY) > before or (
-            rig.graph.diag(rig.controller) or {}).get("reference") == "trajectory",
-            10.0 + points * 3e-5, 0.05)
+        sender = subprocess.Popen(
+            [sys.executable, __file__, "--send-trajectory", f"{rig.ns}/reference_trajectory",
+             str(points)], env=rig.c.env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            text=True)
+        try:
+            ready = sender.stdout.readline().split()  # built, serialized and matched
+            if not ready:
+                raise RuntimeError("the trajectory sender exited before sending")
+            trial.note(f"{points} points ({ready[1]} bytes) built in {mono() - t_build:.1f} s "
+                       "by a sender process")
+            rig.begin(trial)  # the kind's window: from the message ready to be sent
+            before = rig.count(BAD_TRAJECTORY)
+            sender.stdin.write("\n")
+            sender.stdin.flush()
+            took = sender.stdout.readline().split()
+            if took:
+                trial.note(f"its publish took {float(took[1]) * 1e3:.1f} ms")
+            # the writer lives until the message is read (a reliable sample goes with it)
+            wait_until(lambda: rig.count(BAD_TRAJECTORY) > before or (
+                rig.graph.diag(rig.controller) or {}).get("reference") == "trajectory",
+                10.0 + points * 3e-5, 0.05)
+        finally:
+            sender.stdin.close()
+            sender.wait(30.0)
         time.sleep(1.0)
         mode = (rig.graph.diag(rig.controller) or {}).get("reference")
         trial.note(f"reference after it: {mode}")
         rig.points.publish(JointTrajectoryPoint(positions=[SETPOINT]))
         time.sleep(SETTLE)
     return run
+
+
+def send_trajectory(topic: str, points: int) -> int:
+    """
+    Run the sender process of :func:`big_trajectory`: build, wait for a reader, publish.
+
+    Prints ``ready <bytes>`` once the message is serialized and ``topic`` has
+    a subscriber, publishes when a line arrives on stdin, then prints
+    ``published <seconds the publish took>`` and stays until stdin closes
+    (a reliable writer's samples go with it).
+    """
+    import rclpy
+    from rclpy.serialization import serialize_message
+
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # another node, not the rig
+    os.nice(19)  # the campaign's load: the machine's own is what the bounds must survive
+    msg = JointTrajectory()
+    point = JointTrajectoryPoint
+    msg.points = [point(positions=[SETPOINT + 0.003 * math.sin(0.002 * k)],
+                        time_from_start=from_sec(k * 1e-3, Duration)) for k in range(points)]
+    data = serialize_message(msg)
+    del msg
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("campaign_trajectory_sender", context=context)
+    pub = node.create_publisher(JointTrajectory, topic, 10)
+    if not wait_until(lambda: pub.get_subscription_count() > 0, 30.0):
+        return 1
+    print(f"ready {len(data)}", flush=True)
+    sys.stdin.readline()
+    t = mono()
+    pub.publish(data)
+    print(f"published {mono() - t:.6f}", flush=True)
+    sys.stdin.read()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    return 0
 
 
 def zigzag_trajectory(rig: ControllerRig, trial: Trial) -> None:
@@ -2333,7 +2391,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--write-benchmarks", action="store_true",
                         help="also put the printout into BENCHMARKS.md (its campaign table)")
     parser.add_argument("--list", action="store_true", help="list the kinds and exit")
+    parser.add_argument("--send-trajectory", nargs=2, metavar=("TOPIC", "POINTS"),
+                        help=argparse.SUPPRESS)  # the sender process of big_trajectory
     args = parser.parse_args(argv)
+    if args.send_trajectory:
+        return send_trajectory(args.send_trajectory[0], int(args.send_trajectory[1]))
     kinds = select(args.only, args.quick)
     if args.list:
         for k in kinds:

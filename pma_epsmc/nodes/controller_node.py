@@ -72,6 +72,7 @@ from pma_epsmc.nodes.common import (
     Window,
 )
 from pma_epsmc.nodes.params import Params
+from pma_epsmc.nodes.trajectory_intake import TrajectoryIntake
 from pma_epsmc.params.nodes import ControllerFiles, ControllerNodeConfig, parameter_groups
 from pma_epsmc.params.shipped import CONTROLLER_NODE
 
@@ -93,6 +94,10 @@ WATCHDOG_MARGIN = 0.01
 #: positions, velocities, accelerations and efforts: 72 in either CDR encoding), and once
 #: for its header and joint names; a larger message is rejected unread.
 POINT_BYTES, HEADER_BYTES = 72, 1024
+
+#: The name of the node that takes ``reference_trajectory`` for a controller (its child
+#: process, :mod:`pma_epsmc.nodes.trajectory_intake`): the controller's name and this.
+INTAKE_SUFFIX = "_trajectory_intake"
 
 _LEVEL = {SafetyMode.RUNNING: DiagnosticStatus.OK, SafetyMode.TIMEOUT: DiagnosticStatus.ERROR,
           SafetyMode.ESTOP: DiagnosticStatus.ERROR, SafetyMode.OSCILLATION: DiagnosticStatus.ERROR}
@@ -175,10 +180,12 @@ class ControllerNode(Node):
             JointState, "joint_state", self._on_sample, SAMPLE_SUB
         )
         self.create_subscription(JointTrajectoryPoint, "reference", self._on_point, SAMPLE_SUB)
-        # raw: the size is checked before anything is deserialised
-        self.create_subscription(
-            JointTrajectory, "reference_trajectory", self._on_trajectory, EVENT_QOS, raw=True
+        # taken by a child process: a message of any size costs this process one bounded read
+        self.intake = TrajectoryIntake(
+            self.resolve_topic_name("reference_trajectory"), self.context.get_domain_id(),
+            f"{self.get_name()}{INTAKE_SUFFIX}", self.get_namespace(), self._trajectory_bytes(),
         )
+        self._intake_restarts = 0
         self.create_subscription(Bool, "estop", self._on_estop, EVENT_QOS)
         self.create_subscription(JointState, "joint_command", self._on_joint_command, SAMPLE_SUB)
         if self.split is not None:
@@ -195,6 +202,11 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"{self.cfg.controller} on joint_state; model from {self.model_source}"
         )
+
+    def destroy_node(self) -> None:
+        """Stop the trajectory intake process, then destroy the node."""
+        self.intake.close()
+        super().destroy_node()
 
     def _now(self) -> float:
         """Time of the supervisor's clock [s]."""
@@ -250,6 +262,8 @@ class ControllerNode(Node):
             self.sup.configure(self.safety, self.loop.p_min, self.loop.p_max)
             if self.safety.sensor_timeout != old:
                 self._arm_watchdog()
+            if self._trajectory_bytes() != self.intake.limit:
+                self.intake.set_limit(self._trajectory_bytes())
         if {"interaction.", "loop.", "model."} & set(changed):
             self.interaction_cfg = changed.get("interaction.", self.interaction_cfg)
             self.interaction.configure(
@@ -355,6 +369,7 @@ class ControllerNode(Node):
         )
         if ref is not None and self.samples % self.cfg.state_decimation == 0:
             self._publish_state(msg, ref, u)
+        self._take_trajectory()  # after the answer: its cost delays no command of this sample
 
     def _shape(self, now: float, u_law: Optional[float], y: Optional[float],
                x: Optional[float] = None) -> float:
@@ -493,17 +508,42 @@ class ControllerNode(Node):
         self.stream.push(t, ref.x, None if v is None else ref.v, None if a is None else ref.a)
         self.ref_watch.fresh(self.get_clock().now().nanoseconds * 1e-9)
 
+    def _trajectory_bytes(self) -> int:
+        """Return the most serialized bytes a trajectory may take to be read at all."""
+        return HEADER_BYTES + POINT_BYTES * self.safety.max_trajectory_points
+
+    def _take_trajectory(self) -> None:
+        """
+        Take what the trajectory intake has: at most one trajectory, and its rejections.
+
+        Called after each sample's answer and before each status: the intake
+        process took the message off DDS and checked its size; reading a
+        trajectory here costs the loop in proportion to its points, so one
+        at a time, between two samples.
+        """
+        data, too_large = self.intake.take()
+        for _ in range(too_large):
+            self._reject("bad trajectory: too large")
+        if self.intake.restarts != self._intake_restarts:
+            self._intake_restarts = self.intake.restarts
+            self.get_logger().error(
+                "the trajectory intake process exited: restarted (trajectories sent "
+                "meanwhile were lost)"
+            )
+        if data is not None:
+            self._on_trajectory(data)
+
     def _on_trajectory(self, data: bytes) -> None:
         """
         Take a whole trajectory (serialized); header.stamp zero means it starts on receipt.
 
         Reading a message stalls the control loop in proportion to its size:
         one bigger than ``safety.max_trajectory_points`` points of
-        :data:`POINT_BYTES` is rejected before it is deserialised, one with
-        more points after.
+        :data:`POINT_BYTES` is rejected before it is deserialised (by the
+        intake process, and here again against the limit in force now), one
+        with more points after.
         """
-        self._control_first()
-        if len(data) > HEADER_BYTES + POINT_BYTES * self.safety.max_trajectory_points:
+        if len(data) > self._trajectory_bytes():
             self._reject("bad trajectory: too large")
             return
         try:
@@ -655,6 +695,7 @@ class ControllerNode(Node):
         self.pub_state.publish(msg)
 
     def _publish_diagnostics(self) -> None:
+        self._take_trajectory()  # its rejections are counted with no sample coming too
         now = self._now()
         mode = self.sup.check(now)
         span = now - self._rate_t
@@ -679,6 +720,7 @@ class ControllerNode(Node):
             "saturated": str(self.ctrl.saturated).lower(),
             "reference": "trajectory" if self.trajectory is not None else "stream",
             "reference_timeouts": str(self.ref_watch.timeouts),
+            "trajectory_intake_restarts": str(self.intake.restarts),
             "command_pa": f"{self._applied():.1f}",
             "model": self.model_source,
         }
