@@ -6,12 +6,16 @@ The reference path of the controller node over DDS (issue 7, holes 4 and 5).
 - A trajectory is read between two samples, so its size is bounded: the
   largest accepted one leaves no gap between commands above one
   ``sensor_timeout``, and larger ones are rejected with a reason.
+- The process that takes trajectories off DDS for the controller (its
+  intake), killed, is restarted and takes them again.
 
 Trajectories are serialized before the measured window and published as
 bytes: the probe shares the process (and its GIL) with the controller, so
 building the message there would stall the controller too.
 """
 
+import os
+import signal
 import time
 
 from builtin_interfaces.msg import Duration
@@ -189,3 +193,20 @@ def test_a_far_larger_trajectory_is_rejected_unread_without_a_command_gap(graph)
     assert largest_gap(commands, t0, t1) <= TIMEOUT
     graph.wait_diag(NODE, lambda d: d.get("rejected: bad trajectory: too large") == "1",
                     "the trajectory rejected")
+
+
+def test_a_killed_trajectory_intake_is_restarted_and_takes_trajectories_again(graph):
+    start(graph)
+    node = graph._nodes[-1]
+    graph.wait_diag(NODE, lambda d: d.get("trajectory_intake_restarts") == "0", "a status")
+    os.kill(node.intake._proc.pid, signal.SIGKILL)
+    graph.wait_diag(NODE, lambda d: d.get("trajectory_intake_restarts") == "1",
+                    "the intake restarted")
+    pub = graph.publisher(JointTrajectory, "reference_trajectory", EVENT_QOS)
+    data = serialize_message(trajectory(LIMIT))
+
+    def taken():
+        # resent: the publisher may have matched the killed intake's endpoint first
+        pub.publish(data)
+        return graph.wait_diag(NODE, lambda d: True, "a status")["reference"] == "trajectory"
+    wait_for(lambda: taken() or time.sleep(0.5), "a trajectory taken by the new intake")
