@@ -121,6 +121,12 @@ COMMAND_TIMEOUT = DRIVER_DEFAULTS.command_timeout
 FIRMWARE_TIMEOUT = DRIVER_DEFAULTS.serial.firmware_timeout
 #: Longer than the default 50 ms: a stall of this VM is not what the link kinds measure.
 SAMPLE_TIMEOUT = 0.25
+#: The emulated link's latency both ways, in the sensor-rail kinds' bound: the pseudo-terminal
+#: delivers through a kernel worker on the default class, which the machine's other load
+#: delays.  A bare echo over a pty between two SCHED_FIFO 50 processes came back within 1 ms
+#: in 92 % of 3000 round trips on the 2-core VM at load 6.7, within 2 ms in 95.5 %, the
+#: slowest after 45 ms (BENCHMARKS.md section 10): no fixed bound covers a loaded machine.
+PTY_ROUND_TRIP = 2e-3
 #: "At once" (e-stop, SIGINT/SIGTERM, lifecycle shutdown; no number is stated): from the
 #: event to the vent at the receiver, two DDS hops or a signal and a serial frame.
 AT_ONCE = 0.010
@@ -2060,6 +2066,10 @@ def _driver_kinds() -> list[Kind]:
         return Kind(name, group, "driver", run, judge, doc, **kw)
 
     at_valve = PERIOD  # a frame is applied at the board's next period
+    # A sensor rail (docs/serial-protocol.md): the emulator starts the fault at the board's
+    # next sample, the host vents within one period of that sample reaching it, the board
+    # applies the VENT at its next period, and the link's latency each way adds to it.
+    rail = at_valve + PERIOD + at_valve + PTY_ROUND_TRIP
     kinds = [
         k("driver.command_above_p_max", "driver", driver_commands(6.0e5, "commands_clamped"),
           counted("commands_clamped"), "pressure_command 600 kPa (driver p_max 300 kPa)",
@@ -2123,9 +2133,9 @@ def _driver_kinds() -> list[Kind]:
         k("serial.late_replies", "serial", emulator_fault(SAMPLE_TIMEOUT + 2 * at_valve,
                                                           "no sample"),
           vents, "the board's replies held back", emulate=("--fault", "late")),
-        k("serial.sensor_rail_high", "serial", emulator_fault(PERIOD + 2 * at_valve, "rail"),
+        k("serial.sensor_rail_high", "serial", emulator_fault(rail, "rail"),
           vents, "the sensor at its upper rail", emulate=("--fault", "rail_hi")),
-        k("serial.sensor_rail_low", "serial", emulator_fault(PERIOD + 2 * at_valve, "rail"),
+        k("serial.sensor_rail_low", "serial", emulator_fault(rail, "rail"),
           vents, "the sensor at its lower rail (open wire)", emulate=("--fault", "rail_lo")),
         k("serial.pty_vanishes", "serial",
           emulator_fault(FIRMWARE_TIMEOUT + 2 * at_valve, "lost", True), vents,
