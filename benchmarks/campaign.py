@@ -1405,7 +1405,7 @@ def big_trajectory(points: int) -> Run:
                 10.0 + points * 3e-5, 0.05)
         finally:
             sender.stdin.close()
-            sender.wait(30.0)
+            stop_process(sender, 5.0)  # the message is taken: its writer may go
         time.sleep(1.0)
         mode = (rig.graph.diag(rig.controller) or {}).get("reference")
         trial.note(f"reference after it: {mode}")
