@@ -14,8 +14,7 @@ section 12), not a test's.
 import math
 
 from builtin_interfaces.msg import Duration
-import pytest
-from rosharness import Graph, wait_for
+from rosharness import wait_for
 from sensor_msgs.msg import FluidPressure, JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -30,13 +29,6 @@ DOMAIN = 88
 NODE = "/controller"
 TAU_MAX, PUSH = 8.0, -15.0  # N m
 VALVE = PairParams().valve
-
-
-@pytest.fixture
-def graph():
-    g = Graph(DOMAIN)
-    yield g
-    g.close()
 
 
 def sim_time(truth):
