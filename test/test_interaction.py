@@ -122,6 +122,29 @@ def test_torque_rate_is_paced_by_the_callers_clock():
     assert tension(out.u) - tension(1e5) == pytest.approx(100.0 * 0.005)
 
 
+def test_a_step_on_a_clock_that_has_not_advanced_exceeds_no_limit():
+    # lockstep: a sample handled before the /clock that stamps it; defaults out of reach
+    lim = limiter()
+    lim.step(0.0, 1e5, 1e5, X, 0.0)
+    lim.step(0.0, 2e5, 1e5, X, 0.0)
+    assert lim.events == 0 and lim.active == ()
+
+
+def test_a_step_on_a_clock_that_has_not_advanced_keeps_the_command_in_force():
+    lim = limiter(tau_rate_max=100.0)  # no time passed: no torque change allowed
+    lim.step(0.0, 1e5, 1e5, X, 0.0)
+    assert lim.step(0.0, 2e5, 1e5, X, 0.0).u == 1e5
+
+
+def test_after_a_step_on_a_clock_that_has_not_advanced_the_command_is_the_laws():
+    # no release offset to fade: it would lag the law by release_tau on every such step
+    lim = limiter()
+    lim.step(0.0, 1e5, 1e5, X, 0.0)
+    lim.step(0.0, 2e5, 1e5, X, 0.0)
+    u = 2.1e5
+    assert lim.step(DT, u, 1e5, X, 0.0).u is u
+
+
 def test_the_motions_share_of_the_torque_change_is_not_limited():
     lim = limiter(tau_rate_max=100.0)
     lim.step(0.0, 1e5, 1e5, X, 0.0)

@@ -40,6 +40,10 @@ Reactions (``reaction``), when a limit is exceeded:
   :meth:`InteractionLimiter.reset` (the node's ``~/reset``); then it returns to
   the law's bumplessly as above.
 
+A step at the time of the last one (the caller's clock has not advanced: in
+lockstep, a sample handled before the ``/clock`` that stamps it) exceeds nothing:
+the command in force stands, inside the torque band, and no episode starts or ends.
+
 Each limit counts the episodes it was exceeded in (an episode lasts until the command is
 the law's again).  With every limit out of reach
 (the defaults) the law's command passes through unchanged, bit for bit.
@@ -218,6 +222,14 @@ class InteractionLimiter:
         self._t = t
         a, b, jac = _torque_terms(self.model, self.joint, x, v)
         q, qd, _ = self.joint.to_joint(x, v)
+        if dt == 0.0 and not self.latched:
+            # Our clock has not advanced since the last step (a sample ahead of /clock):
+            # no time, no torque change; the command in force stands, inside the band,
+            # and neither starts nor ends an episode (a release offset would lag the law).
+            _, lo, hi, _ = self._limit(applied, applied, math.inf, a, b, jac, q, qd)
+            out = min(max(applied, lo), hi)
+            self.tau = (a + b * out) / jac
+            return Limited(out, lo, hi, self.tau)
         motion = (applied, dt, a, b, jac, q, qd)
         u = u_law + self._offset if self._offset != 0.0 else u_law
         out, lo, hi, exceeded = self._limit(u, *motion)
