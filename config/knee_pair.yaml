@@ -32,10 +32,13 @@
 #   JointRig: 60 s excitation 120-380 kPa of the law's command at co-contraction 150 kPa,
 #   validation fit 87.6 %); EPSMC's gains were tuned there on the pair (80 evaluations on
 #   another gait-like profile, 8-55 deg, 2.2 s cycle, another noise seed; BENCHMARKS.md
-#   section 8); the other laws' gains are not set here (gains_file's are the single
-#   muscle's, and the oscillation supervisor trips on some of them: take them from the
-#   benchmark's output). Limits in rad: the workspace 3.4-61.9 deg inside the muscles'
-#   stops (1.0-64.0 deg), set-point speed and acceleration above the gait profile's peaks
+#   section 8) from EpsmcGains' defaults, which epsmc.* pins (without them the node would take
+#   gains_file's, the single muscle's: its disturbance observer, which the knee's tuning never
+#   ran, rebounds 12 deg after a push released by interaction.*, BENCHMARKS.md section 12);
+#   the other laws' gains are not set here (gains_file's are the single muscle's, and the
+#   oscillation supervisor trips on some of them: take them from the benchmark's output).
+#   Limits in rad: the workspace 3.4-61.9 deg inside the muscles' stops (1.0-64.0 deg),
+#   set-point speed and acceleration above the gait profile's peaks
 #   (2.4 rad/s, 11 rad/s^2). Co-contraction 150 kPa, floor 30 kPa.
 # Reference: the gait-like knee profile of pma_epsmc.control.reference.KneeGait, 5-60 deg,
 #   2.5 s cycle (Winter 2009 / Perry & Burnfield 2010 curve).
@@ -122,6 +125,13 @@
       Kp: 8279.34
       Gamma: 0.0625271
       m_p: 0.276412
+      b_min: 1.0e-09
+      sgn_mode: implicit
+      anti_windup: conditional
+      disturbance: none
+      eso_bandwidth_hz: 3.0
+      eso_hold: anti_windup
+      eso_rest_speed: 0.002
 /**/reference:
   ros__parameters:
     kind: knee_gait

@@ -11,9 +11,13 @@ import pytest
 
 from pma_epsmc.control.allocation import allocate, AllocationSpec, Allocator
 from pma_epsmc.control.laws import make
+from pma_epsmc.control.laws.epsmc import EpsmcGains
 from pma_epsmc.control.reference import KneeGait, Sinusoid
 from pma_epsmc.experiments import identify
 from pma_epsmc.experiments.joint import angle_errors_deg, JointRig, run_joint
+from pma_epsmc.params.files import load_param_file
+from pma_epsmc.params.nodes import shipped_defaults
+from pma_epsmc.params.spec import from_mapping
 from pma_epsmc.sim.pair import PairParams, SimPair, tension
 
 CONFIG = Path(__file__).resolve().parent.parent / "config" / "knee_pair.yaml"
@@ -163,3 +167,12 @@ def test_epsmc_on_the_identified_joint_tracks_a_slow_sine():
     trace = run_joint(law, rig, ref, 10.0)
     max_deg, mean_deg = angle_errors_deg(trace, 5.0)  # one period after the start transient
     assert max_deg < 0.5 and mean_deg < 0.25
+
+
+def test_the_knee_files_epsmc_is_the_law_its_gains_were_tuned_as():
+    # The node takes gains_file's value of every gain the file leaves out (the single
+    # muscle's, with a disturbance observer); the knee was tuned from EpsmcGains' defaults.
+    controller = load_param_file(CONFIG, "controller")
+    node_gains = from_mapping(EpsmcGains, controller["epsmc"],
+                              base=from_mapping(EpsmcGains, shipped_defaults("")["epsmc"]))
+    assert node_gains == from_mapping(EpsmcGains, controller["epsmc"])
