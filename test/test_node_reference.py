@@ -160,13 +160,25 @@ def test_a_45_m_s_zigzag_trajectory_moves_the_set_point_within_the_limits(graph)
 TIMEOUT = CFG.sensor_timeout
 
 
+def sensor_timeouts(graph):
+    """The controller's sensor timeouts in a status published from now on."""
+    n = len(graph.statuses)
+    wait_for(lambda: len(graph.statuses) > n + 1, "a new status")  # not one in flight
+    return graph.diag(NODE)["sensor_timeouts"]
+
+
 def test_the_largest_accepted_trajectory_leaves_no_command_gap_above_a_sensor_timeout(graph):
     commands, states = start(graph)
+    # the intake process up (its start-up is not the trajectory's cost), then the count
+    graph.wait_matched(graph.publisher(JointTrajectory, "reference_trajectory", EVENT_QOS),
+                       "reference_trajectory")
+    before = sensor_timeouts(graph)
     # positions alone (a natural spline): the costliest points to prepare
     t0 = send(graph, commands, trajectory(LIMIT))
     t1 = taken(commands, states, t0)
     assert largest_gap(commands, t0, t1) <= TIMEOUT
-    assert graph.wait_diag(NODE, lambda d: True, "a status")["sensor_timeouts"] == "0"
+    # a watchdog vent fills a gap with commands: no sensor timeout while it was taken
+    assert sensor_timeouts(graph) == before
 
 
 def test_a_trajectory_one_point_over_the_limit_is_rejected_with_the_reason(graph):
