@@ -161,7 +161,7 @@ TIMEOUT = CFG.sensor_timeout
 
 
 def sensor_timeouts(graph):
-    """The controller's sensor timeouts in a status published from now on."""
+    """Return the controller's sensor timeouts in a status published from now on."""
     n = len(graph.statuses)
     wait_for(lambda: len(graph.statuses) > n + 1, "a new status")  # not one in flight
     return graph.diag(NODE)["sensor_timeouts"]
