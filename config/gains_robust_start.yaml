@@ -10,10 +10,13 @@
 #          on the 1 Hz sine; BENCHMARKS.md section 11);
 #   psmc, pid, fuzzy: as nominal (their integral action and anti-windup are already on,
 #          PSMC's force limit F is searched);
-#   smc:   as nominal, the conventional SMC: with a boundary layer phi = k / lam
-#          (k 1.5 m/s^2, above the |d| of a 10 % model error, BENCHMARKS.md section 5)
-#          and an integral lam_i = lam^2 / 4 switched on here, the same tuning ended at
-#          a family cost of 2.61 mm-equivalent against 1.54 without (section 11).
+#   smc:   lam as nominal, with the textbook boundary layer of BENCHMARKS.md section 5:
+#          k 1.5 m/s^2 (above the |d| of a 10 % model error) and phi = k / lam (Slotine
+#          & Li's balance), so phi is searched too; no integral (lam_i 0): with
+#          lam_i = lam^2 / 4 the tuning without the corners ended at 2.61 mm-equivalent,
+#          and on the bench's model-error rigs any lam_i (50-400 1/s^2) lost the 1 Hz
+#          sine (section 14). The conventional SMC (phi 0, the nominal k 0.118) lost the
+#          reference on the family's corners (section 14).
 /**/controller:
   ros__parameters:
     epsmc:
@@ -31,8 +34,8 @@
     smc:
       lam: 45.8491
       lam_i: 0.0
-      k: 0.118292
-      phi: 0.0
+      k: 1.5
+      phi: 0.0327
       b_min: 1.0e-09
       anti_windup: conditional
     psmc:

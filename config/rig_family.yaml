@@ -41,6 +41,20 @@ families:
       - keys: [sensor.noise_std]
         value: [1.0e-5, 5.0e-5]
         what: position sensor noise (standard deviation), m
+    # Rigs at the ends of the ranges above that 8 random draws rarely reach together, for
+    # the robust tuning to see (`pma-epsmc tune --family --corners`; the bench draws only):
+    # `at` is each vary entry's place in its range, in vary's order (0 low end, 1 high end).
+    # Found as the rigs that lose the reference (steady MaxERROR > 5 mm) with the first
+    # robust gains: a model that overrates the muscle, or underrates it (F1/K 0.67 or 1.5
+    # of the model's), and a stiff, underdamped, heavy joint behind a long dead time and a
+    # fast valve (the least filtered delay), where high-gain loops limit-cycle.
+    corners:
+      - at: [1, 0, 1, 1, 1, 1, 1]
+        what: stiff, weak, damped muscle, 2 kg, slowest valve (80 ms, 10 ms), most noise
+      - at: [0, 1, 0, 0, 1, 1, 1]
+        what: soft, strong, underdamped muscle, no load, slowest valve, most noise
+      - at: [1, 1, 0, 1, 0, 1, 1]
+        what: stiff, strong, underdamped muscle, 2 kg, 30 ms valve lag, 10 ms dead time
   # The second plant (issue 9, part 1). Read only when asked for
   # (`--plant config/rig_v2.yaml --family config/rig_family.yaml`), so this file works
   # before rig_v2.yaml exists; test/test_family.py checks every entry whose rig file is

@@ -143,3 +143,36 @@ def test_a_draw_outside_the_rigs_declared_range_is_refused(tmp_path):
     path = _write(tmp_path, {"toy": {"vary": [{"keys": ["valve.tau"], "value": [20.0, 30.0]}]}})
     with pytest.raises(ValueError, match="tau"):
         load_family(path, RigParams(name="toy")).draw(1, 0)
+
+
+def test_a_corner_sets_each_variation_at_its_place_in_the_range(tmp_path):
+    path = _write(tmp_path, {"toy": {
+        "vary": [{"keys": ["valve.tau"], "value": [0.03, 0.08]},
+                 {"keys": ["plant.F1"], "scale": [0.8, 1.2]}],
+        "corners": [{"at": [1, 0], "what": "slow valve, weak muscle"}, {"at": [0.5, 1]}],
+    }})
+    family = load_family(path, RigParams(name="toy"))
+    slow, mid = family.corner_rigs(1000)
+    f1 = RigParams().plant.F1
+    assert slow.valve.tau == pytest.approx(0.08) and slow.plant.F1 == pytest.approx(0.8 * f1)
+    assert mid.valve.tau == pytest.approx(0.055) and mid.plant.F1 == pytest.approx(1.2 * f1)
+    assert slow.seed != mid.seed and family.corner_rigs(1000) == [slow, mid]
+
+
+@pytest.mark.parametrize("at", [[1], [0, 1.5], "high"], ids=["short", "beyond", "not-a-list"])
+def test_a_malformed_corner_is_refused(tmp_path, at):
+    path = _write(tmp_path, {"toy": {
+        "vary": [{"keys": ["valve.tau"], "value": [0.03, 0.08]},
+                 {"keys": ["plant.F1"], "scale": [0.8, 1.2]}],
+        "corners": [{"at": at}],
+    }})
+    with pytest.raises(ValueError, match="corner"):
+        load_family(path, RigParams(name="toy"))
+
+
+def test_the_shipped_corners_lie_at_the_ends_of_the_shipped_ranges():
+    family = _family()
+    assert len(family.corners) == 3
+    for values in family.corner_values(1000):
+        for v in family.variations:
+            assert _draw_factor(family, v, values) in (pytest.approx(v.lo), pytest.approx(v.hi))

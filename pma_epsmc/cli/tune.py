@@ -32,6 +32,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              f"no FILE: {shipped.FAMILY_FILE}); with --plant, its family")
     parser.add_argument("--samples", type=int, default=8,
                         help="with --family: rigs drawn, the same for every law (default 8)")
+    parser.add_argument("--corners", action="store_true",
+                        help="with --family: add the family's corners to the drawn rigs")
     parser.add_argument("--optimiser", choices=OPTIMISERS, default=None,
                         help="default: scipy with --family, else nelder-mead")
     parser.add_argument("--jobs", type=int, default=default_jobs(),
@@ -59,6 +61,11 @@ def run(args: argparse.Namespace) -> int:
               load_family(shipped.resolve(args.family, shipped.FAMILY_FILE),
                           rig_params if args.plant else None))
     rigs = family.draw(args.samples, settings.noise_seed) if family else None
+    if rigs is not None and args.corners:
+        rigs += family.corner_rigs(settings.noise_seed)
+    on = ("" if rigs is None else
+          f" on {len(rigs)} rigs ({args.samples} drawn"
+          + (f" + {len(family.corners)} corners)" if args.corners else ")"))
     start = (shipped.load_gains(args.start) if args.start
              else {n: cls.Gains() for n, cls in REGISTRY.items()})
     names = args.only or list(REGISTRY)
@@ -82,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             result[name] = gains
             first = history[0]
             line = (f"{name}: cost {first * 1e3:.4f} -> {value * 1e3:.4f} mm-equivalent "
-                    f"in {len(history)} {'runs' if rigs is None else 'evaluations'}, "
+                    f"in {len(history)} {'runs' if rigs is None else 'evaluations'}{on}, "
                     f"{time.perf_counter() - t0:.1f} s")
             print(line, file=sys.stderr, flush=True)
             lines[name] = line
@@ -93,9 +100,10 @@ def run(args: argparse.Namespace) -> int:
         if family is None else
         "Tuned by pma-epsmc tune --family: same optimiser, cost, budget and rigs for every "
         "controller\n"
-        f"budget {settings.budget} evaluations, each on the same {len(rigs)} rigs drawn with "
-        f"seed {settings.noise_seed} from family {family.name} "
-        f"({args.family or shipped.FAMILY_FILE}); "
+        f"budget {settings.budget} evaluations, each on the same {args.samples} rigs drawn "
+        f"with seed {settings.noise_seed} from family {family.name} "
+        f"({args.family or shipped.FAMILY_FILE}), with --corners also its corners (the "
+        f"rigs of each law: on its line); "
         f"optimiser {settings.optimiser}, seed {settings.seed}, span x/{settings.span:g}\n"
         f"cost over the rigs = mean + {settings.tail_weight:g} x CVaR at "
         f"{settings.tail_level:g} of the rig costs; the cost of one rig:\n"

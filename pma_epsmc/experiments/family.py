@@ -22,6 +22,15 @@ family is loaded.  Each draw also gets its own sensor-noise ``seed``.
 The ``n`` draws of a seed are a Latin hypercube over the ranges (each range cut
 in ``n`` equal slices, one draw in each), so the tuner's few rigs still span
 every range; the tuner's seed and the benchmark's give different rigs.
+
+A family may also name ``corners``: rigs at given ends of its ranges, which a
+few random draws rarely reach together (e.g. the weakest, heaviest muscle on
+the slowest valve), for the robust tuning to see (``pma-epsmc tune --family
+--corners``; the benchmark draws only)::
+
+        corners:
+          - at: [1, 0, 1, 1, 1, 1, 1]  # each vary entry's place in its range, 0 low, 1 high
+            what: weak, stiff, heavy muscle on the slowest valve
 """
 
 from __future__ import annotations
@@ -53,6 +62,14 @@ class Variation:
 
 
 @dataclass(frozen=True)
+class Corner:
+    """A rig at given places of a family's ranges: one per variation, 0 = low end, 1 = high."""
+
+    at: tuple[float, ...]
+    what: str = ""
+
+
+@dataclass(frozen=True)
 class Family:
     """A base rig and the ranges its parameters are drawn from."""
 
@@ -60,6 +77,7 @@ class Family:
     base: RigParams
     variations: tuple[Variation, ...]
     source: str = ""
+    corners: tuple[Corner, ...] = ()
 
     def __post_init__(self) -> None:
         base = dotted(self.base.to_mapping())
@@ -77,6 +95,19 @@ class Family:
                         f"family {self.name}: {key} is not a float parameter of its base rig"
                         f" {self.base.name} ({self.base.plant_kind})"
                     )
+        for c in self.corners:
+            if len(c.at) != len(self.variations) or not all(0.0 <= u <= 1.0 for u in c.at):
+                raise ValueError(f"family {self.name}: a corner needs one place in [0, 1] "
+                                 f"per variation ({len(self.variations)}), got {c.at}")
+
+    def _at(self, unit: Any) -> dict[str, Any]:
+        """Return the flat file keys' values at ``unit`` (one place in [0, 1] per variation)."""
+        base = dotted(self.base.to_mapping())
+        values: dict[str, Any] = {}
+        for v, u in zip(self.variations, unit):
+            x = float(v.lo + u * (v.hi - v.lo))
+            values.update({k: base[k] * x if v.relative else x for k in v.keys})
+        return values
 
     def values(self, n: int, seed: int) -> list[dict[str, Any]]:
         """
@@ -91,19 +122,23 @@ class Family:
         rng = np.random.default_rng(seed)
         unit = qmc.LatinHypercube(d=max(1, len(self.variations)), seed=rng).random(n)
         noise_seeds = rng.integers(0, 2**31 - 1, size=n)
-        base = dotted(self.base.to_mapping())
-        out = []
-        for i in range(n):
-            values: dict[str, Any] = {}
-            for v, u in zip(self.variations, unit[i]):
-                x = float(v.lo + u * (v.hi - v.lo))
-                values.update({k: base[k] * x if v.relative else x for k in v.keys})
-            out.append({**values, "seed": int(noise_seeds[i]), "name": f"{self.name}#{i}"})
-        return out
+        return [{**self._at(unit[i]), "seed": int(noise_seeds[i]), "name": f"{self.name}#{i}"}
+                for i in range(n)]
+
+    def corner_values(self, seed: int) -> list[dict[str, Any]]:
+        """Return what each corner sets, as :meth:`values` does; ``seed`` seeds their noise."""
+        noise_seeds = np.random.default_rng((seed, 1)).integers(
+            0, 2**31 - 1, size=len(self.corners))
+        return [{**self._at(c.at), "seed": int(s), "name": f"{self.name}:corner{i}"}
+                for i, (c, s) in enumerate(zip(self.corners, noise_seeds))]
 
     def draw(self, n: int, seed: int) -> list[RigParams]:
         """Return ``n`` draws of ``seed`` as validated rig parameters."""
         return [self.rig(values) for values in self.values(n, seed)]
+
+    def corner_rigs(self, seed: int) -> list[RigParams]:
+        """Return the corners as validated rig parameters (``seed``: their sensor noise)."""
+        return [self.rig(values) for values in self.corner_values(seed)]
 
     def rig(self, values: Mapping[str, Any]) -> RigParams:
         """Return the base rig with ``values`` (flat file keys) set, validated."""
@@ -136,6 +171,15 @@ def _variation(entry: Any, where: str) -> Variation:
                      str(entry.get("what", "")))
 
 
+def _corner(entry: Any, where: str) -> Corner:
+    if not (isinstance(entry, Mapping) and set(entry) <= {"at", "what"}
+            and isinstance(entry.get("at"), list)
+            and all(isinstance(u, (int, float)) and not isinstance(u, bool)
+                    for u in entry["at"])):
+        raise ValueError(f"{where}: each corner is a mapping with at: [places] and what")
+    return Corner(tuple(float(u) for u in entry["at"]), str(entry.get("what", "")))
+
+
 def load_family(path: Union[str, Path], rig: Optional[RigParams] = None) -> Family:
     """
     Load a family from ``path``: the file's first, or the one named after ``rig``.
@@ -164,4 +208,8 @@ def load_family(path: Union[str, Path], rig: Optional[RigParams] = None) -> Fami
     vary = entry.get("vary") or []
     if not isinstance(vary, list):
         raise ValueError(f"{where}: 'vary' must be a list")
-    return Family(name, rig, tuple(_variation(v, where) for v in vary), str(path))
+    corners = entry.get("corners") or []
+    if not isinstance(corners, list):
+        raise ValueError(f"{where}: 'corners' must be a list")
+    return Family(name, rig, tuple(_variation(v, where) for v in vary), str(path),
+                  tuple(_corner(c, where) for c in corners))
