@@ -1,11 +1,11 @@
 # Tuned by pma-epsmc tune --family: same optimiser, cost, budget and rigs for every controller
-# budget 200 evaluations, each on the same 8 rigs drawn with seed 1000 from family pma-bench-v1 (config/rig_family.yaml); optimiser scipy, seed 7, span x/30
+# budget 200 evaluations, each on the same 8 rigs drawn with seed 1000 from family pma-bench-v1 (config/rig_family.yaml), with --corners also its corners (the rigs of each law: on its line); optimiser scipy, seed 7, span x/30
 # cost over the rigs = mean + 1 x CVaR at 0.75 of the rig costs; the cost of one rig:
 # cost = InteERROR + 0.25 MaxERROR + 1e-05 m x (chattering index - 1), steady window, -10 N push from 6 s; + 1 x overshoot beyond 1 mm after a 1.5 s hold at 3 s
 # epsmc: cost 19.2103 -> 0.2493 mm-equivalent in 200 evaluations, 301.5 s
-# smc: cost 65.8476 -> 1.5356 mm-equivalent in 200 evaluations, 116.3 s (conventional SMC, as the start file now has it; with its boundary layer and integral on: cost 8.8043 -> 2.6129 mm-equivalent in 200 evaluations, 260.9 s)
-# psmc: cost 4.1557 -> 0.6178 mm-equivalent in 200 evaluations, 450.5 s
-# pid: cost 8.6781 -> 6.5988 mm-equivalent in 200 evaluations, 514.3 s
+# smc: cost 22.2312 -> 2.7466 mm-equivalent in 200 evaluations on 11 rigs (8 drawn + 3 corners), 1206.2 s (tuned phi 0.00365215 m/s; shipped phi = k / lam, Slotine & Li's balance: the tuned one tripped the oscillation supervisor starting from rest on the nominal rig, BENCHMARKS.md section 14)
+# psmc: cost 5.4273 -> 0.8217 mm-equivalent in 200 evaluations on 11 rigs (8 drawn + 3 corners), 737.3 s
+# pid: cost 15.6293 -> 13.2002 mm-equivalent in 200 evaluations on 11 rigs (8 drawn + 3 corners), 598.0 s
 # fuzzy: cost 8.5892 -> 6.9145 mm-equivalent in 200 evaluations, 378.4 s
 /**/controller:
   ros__parameters:
@@ -23,26 +23,26 @@
       eso_hold: at_rest
       eso_rest_speed: 0.002
     smc:
-      lam: 38.5755
+      lam: 30.7247
       lam_i: 0.0
-      k: 1.12237
-      phi: 0.0
+      k: 2.55816
+      phi: 0.0832604
       b_min: 1.0e-09
       anti_windup: conditional
     psmc:
-      K: 18668700.0
-      B: 1773240.0
-      L: 1358000000.0
-      H: 0.0490791
-      F: 121787.0
+      K: 20820500.0
+      B: 859556.0
+      L: 631061000.0
+      H: 0.56606
+      F: 168225.0
       p_bias: 100000.0
     pid:
       p_bias: 100000.0
       anti_windup: back_calculation
       tracking_tau: 0.02
-      Kp: 74442500.0
-      Ki: 305681000.0
-      Kd: 1267580.0
+      Kp: 52211500.0
+      Ki: 208217000.0
+      Kd: 558808.0
       d_setpoint_weight: 0.0
     fuzzy:
       p_bias: 100000.0
