@@ -85,6 +85,7 @@ def test_rig_v2_yaml_cites_a_source_for_every_added_parameter():
     assert all(f"plant.{name}" in text for name in added)
 
 
+@pytest.mark.slow  # a pma-epsmc identify run on the v2 plant
 def test_v2_model_file_is_what_identify_finds_on_the_v2_rig(tmp_path):
     # config/model_v2.yaml is the model EPSMC, SMC and PSMC use on v2: identified on v2
     # (seeded), so it must follow the plant
