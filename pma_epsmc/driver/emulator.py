@@ -126,6 +126,12 @@ class Firmware:
         (an antagonistic pair; ``rig.command`` takes two pressures).  Every
         vent (HELLO, VENT, the timeout, power off) vents all of them.
 
+    A COMMAND sets each valve's target code; every :meth:`tick` moves each
+    valve towards its target by at most the host's SLEW step (none until a
+    SLEW, and again after HELLO), so COMMANDs the link delivers in a bunch
+    cannot step the valve further per period than the host's rate limit
+    allows.  A vent is never slew-limited: it goes at once.
+
     """
 
     def __init__(
@@ -143,8 +149,11 @@ class Firmware:
         self._seq = 0
         self.armed = False
         self.timed_out = False
-        #: Each valve's DAC code.
+        #: Each valve's DAC code (applied), and the code the last COMMAND asked for.
         self.codes = [VENT_CODE] * valves
+        self.targets = [VENT_CODE] * valves
+        #: Largest code change per period (SLEW), None: no limit.
+        self.max_step: Optional[int] = None
         self.ack_seq = 0
         self.last_rx = -math.inf
         self.adc_override: Optional[int] = None
@@ -178,6 +187,7 @@ class Firmware:
             if frame.type == P.Type.HELLO:
                 self._set_vented(now, "hello", disarm=True)
                 self.timed_out = False
+                self.max_step = None
                 return self._send(P.Type.INFO, P.pack(self.info, one_valve=self.valves == 1))
             if frame.type == P.Type.ARM:
                 asked = P.unpack_u16(frame.payload)
@@ -193,8 +203,12 @@ class Firmware:
                 if not self.armed:
                     return self._nak(P.NakReason.NOT_ARMED, frame.seq)
                 codes += (VENT_CODE,) * (self.valves - len(codes))  # one code: the rest vented
-                self._set_codes([min(c, DAC.maxcode) for c in codes], now)
+                self.targets = [min(c, DAC.maxcode) for c in codes]
                 return b""
+            if frame.type == P.Type.SLEW:
+                self.max_step = P.unpack_u16(frame.payload) or None
+                self._log(now, "slew", f"{self.max_step} codes per period")
+                return self._ack(frame)
             if frame.type == P.Type.VENT:
                 self._set_vented(now, "vent", disarm=True)
                 return self._ack(frame)
@@ -211,6 +225,7 @@ class Firmware:
         if self.armed and now - self.last_rx > self.timeout:
             self.timed_out = True
             self._set_vented(now, "timeout", disarm=True)
+        self._slew(now)
         rig = self.rig
         rig.command(*(self.pressure(c) for c in self.codes))
         if self.adc_override is not None:
@@ -230,7 +245,12 @@ class Firmware:
         """Cut the board's power: the valve gets no voltage, i.e. it vents."""
         self._set_vented(now, "stop", disarm=True)
 
-    def _set_codes(self, codes: list[int], now: float) -> None:
+    def _slew(self, now: float) -> None:
+        step = self.max_step
+        codes = [
+            t if step is None else c + max(-step, min(step, t - c))
+            for c, t in zip(self.codes, self.targets)
+        ]
         if codes != self.codes:
             self.codes = codes
             self._log(now, "dac", "")
@@ -238,6 +258,7 @@ class Firmware:
     def _set_vented(self, now: float, why: str, disarm: bool) -> None:
         self.armed = self.armed and not disarm
         self.codes = [VENT_CODE] * self.valves
+        self.targets = list(self.codes)
         self._log(now, why, "")
 
     def _ack(self, frame: P.Frame) -> bytes:

@@ -19,6 +19,11 @@ its COMMAND takes one DAC code per valve and its SAMPLE reports the second
 valve's code after the first's fields.  A one-valve board's frames (INFO
 without ``valves``, SAMPLE without ``dac2``, COMMAND of one code) are the
 same protocol, read with the absent fields at their defaults.
+
+SLEW tells the board the largest change of a valve's code per board period
+(the host's rate limit on the board's own clock, so frames bunched by the link
+cannot step the valve further); a board that predates it answers
+``NAK UNKNOWN_TYPE`` and the host's own rate limit is then the only one.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ class Type(IntEnum):
     COMMAND = 0x03
     VENT = 0x04
     HEARTBEAT = 0x05
+    SLEW = 0x06  # largest DAC code change per board period, every valve (0: none)
     INFO = 0x81
     ACK = 0x82
     NAK = 0x83
@@ -239,12 +245,12 @@ def unpack(cls: type[M], payload: bytes) -> M:
 
 
 def pack_u16(value: int) -> bytes:
-    """Payload of COMMAND (DAC code) and ARM (timeout in ms)."""
+    """Payload of COMMAND (DAC code), ARM (timeout in ms) and SLEW (codes per period)."""
     return _U16.pack(value)
 
 
 def unpack_u16(payload: bytes) -> int:
-    """Parse an ARM (or a one-valve COMMAND) payload; raises ValueError on a wrong length."""
+    """Parse an ARM, SLEW (or a one-valve COMMAND) payload; ValueError on a wrong length."""
     return _unpack(_U16, payload, "u16")[0]
 
 
