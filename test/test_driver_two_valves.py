@@ -323,4 +323,5 @@ def test_a_dac_code_above_the_range_is_capped_on_both_valves():
     b = Host(valves=2)
     b.send(P.Type.ARM, P.pack_u16(100))
     b.send(P.Type.COMMAND, P.pack_codes([0xFFFF, 0xFFFF]))
+    b.tick()  # a command is applied at the board's next period
     assert b.fw.codes == [DAC.maxcode, DAC.maxcode]

@@ -510,9 +510,9 @@ class EmulatedBackend(SerialBackend):
 
     def __init__(
         self, params: SerialParams, rig_file: str = "", record: str = "", pair: bool = False,
-        pair_file: str = "",
+        pair_file: str = "", max_rate: Optional[float] = None, valve: ValveScale = ValveScale(),
     ) -> None:
-        super().__init__(params, port="(emulator not started)")
+        super().__init__(params, "(emulator not started)", max_rate=max_rate, valve=valve)
         self._options = [
             "--timeout-ms", str(max(1, round(params.firmware_timeout * 1e3))),
             "--parent", str(os.getpid()),
@@ -529,7 +529,10 @@ class EmulatedBackend(SerialBackend):
     def from_params(cls, params: "DriverParams") -> "EmulatedBackend":
         """Return the backend on an emulator of ``emulated.*`` (a pair's with ``pair.enabled``)."""
         e = params.emulated
-        return cls(params.serial, e.rig_file, e.record, params.pair.enabled, e.pair_file)
+        return cls(
+            params.serial, e.rig_file, e.record, params.pair.enabled, e.pair_file,
+            params.limits.max_rate, params.valve,
+        )
 
     def open(self) -> None:
         """Start the emulator, then open its port as the serial backend does."""

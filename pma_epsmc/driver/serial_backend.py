@@ -13,6 +13,11 @@ A board with two valves (an antagonistic pair) says so in its INFO: the
 backend then has two :attr:`~.backend.Backend.valve_channels` and writes both
 codes in one COMMAND (:meth:`SerialBackend.write_valve_voltages`); VENT and
 the board's own timeout vent both.
+
+Given the driver's ``limits.max_rate`` (and the valve's scale), the backend
+also sends it as SLEW, in DAC codes per board period, when it opens and when
+the limit is tightened live, so the board limits the valve's slew on its own
+clock whatever bunching the link does to the COMMANDs.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from typing import Any, Callable, Optional, Sequence, TYPE_CHECKING
 
 from pma_epsmc.driver import protocol as P
 from pma_epsmc.driver.backend import Backend, BackendError, BackendUnavailable, SelfVented
-from pma_epsmc.driver.chain import Dac
+from pma_epsmc.driver.chain import Dac, ValveScale
 from pma_epsmc.params.spec import param
 
 if TYPE_CHECKING:
@@ -74,7 +79,12 @@ def _lag(sent: int, acked: int) -> int:
 
 
 class SerialBackend(Backend):
-    """The serial rig on ``port`` (or ``params.port``); ``clock`` is a steady clock [s]."""
+    """
+    The serial rig on ``port`` (or ``params.port``); ``clock`` is a steady clock [s].
+
+    ``max_rate`` [Pa/s] of a valve of ``valve`` scale: the slew limit sent to
+    the board (SLEW); None sends none.
+    """
 
     name = "serial"
     paced = True
@@ -85,9 +95,15 @@ class SerialBackend(Backend):
         params: SerialParams,
         port: Optional[str] = None,
         clock: Callable[[], float] = time.monotonic,
+        max_rate: Optional[float] = None,
+        valve: ValveScale = ValveScale(),
     ) -> None:
         super().__init__()
         self.params = params
+        self.max_rate = max_rate
+        self.valve = valve
+        self.board_slew = 0  # step the board acknowledged (0: none yet, or an older board)
+        self._slew_sent: dict[int, int] = {}  # seq of each SLEW -> its step
         self.port_name = port or params.port
         self._clock = clock
         self._port: Any = None
@@ -108,12 +124,33 @@ class SerialBackend(Backend):
 
     @classmethod
     def from_params(cls, params: "DriverParams") -> "SerialBackend":
-        """Return the backend of the board on ``serial.port``."""
-        return cls(params.serial)
+        """Return the backend of the board on ``serial.port``, slewing at ``limits.max_rate``."""
+        return cls(params.serial, max_rate=params.limits.max_rate, valve=params.valve)
 
     def retune(self, params: "DriverParams") -> None:
-        """Use the new (live-tunable) supervision tolerances ``params.serial`` from now on."""
+        """
+        Use the new (live-tunable) supervision tolerances ``params.serial`` from now on.
+
+        A lower ``limits.max_rate`` (the driver only lowers it) is sent to the
+        board at once when the port is open (else when it opens).
+        """
         self.params = params.serial
+        rate = params.limits.max_rate
+        if self.max_rate is not None and rate < self.max_rate:
+            self.max_rate = rate
+            if self.info is not None and self._port is not None:
+                self._send_slew()
+
+    def slew_step(self) -> int:
+        """Largest DAC code change per board period at ``max_rate``: rounded down, at least 1."""
+        assert self.max_rate is not None and self.info is not None
+        v = self.valve
+        volts = self.max_rate * self.period * (v.v_hi - v.v_lo) / (v.p_hi - v.p_lo)
+        return min(max(1, self.dac.code(self.dac.v_min + volts)), 0xFFFF)
+
+    def _send_slew(self) -> None:
+        step = self.slew_step()
+        self._slew_sent[self._send(P.Type.SLEW, P.pack_u16(step))] = step
 
     def open(self) -> None:
         """Open the port, greet the board (HELLO -> INFO) and leave the valve vented."""
@@ -145,6 +182,8 @@ class SerialBackend(Backend):
                     f"no answer to HELLO from {self.port_name} within "
                     f"{self.params.open_timeout:g} s: is it the rig's board?"
                 )
+        if self.max_rate is not None:
+            self._send_slew()
 
     def _set_info(self, info: P.Info) -> None:
         if info.version != P.VERSION:
@@ -182,6 +221,10 @@ class SerialBackend(Backend):
                     self._check_sample(latest)
                 elif frame.type == P.Type.NAK:
                     self.counts["naks"] += 1
+                elif frame.type == P.Type.ACK:
+                    ack = P.unpack(P.Ack, frame.payload)
+                    if ack.type == P.Type.SLEW and ack.seq in self._slew_sent:
+                        self.board_slew = self._slew_sent.pop(ack.seq)
             self._check_link()
             if expired and latest is None:
                 raise BackendError(
@@ -274,6 +317,7 @@ class SerialBackend(Backend):
             garbage_bytes=d.garbage,
             resyncs=d.resyncs,
             ack_lag=self.ack_lag,
+            board_slew=self.board_slew,
             firmware_timeout=self.params.firmware_timeout,
             **self.counts,
         )
