@@ -18,7 +18,7 @@ import pytest
 import serial
 
 from pma_epsmc.driver.backend import BackendError, BackendUnavailable, SelfVented
-from pma_epsmc.driver.chain import ValveLimits
+from pma_epsmc.driver.chain import ValveLimits, ValveScale
 from pma_epsmc.driver.comedi import ComediBackend, ComediParams, ComediRange, load_library
 from pma_epsmc.driver.config import DriverParams, make_backend
 from pma_epsmc.driver.emulator import EmulatedBackend, Firmware, VENT_CODE
@@ -427,6 +427,52 @@ def test_serial_enable_after_a_self_vent_re_arms_the_board(monkeypatch):
         backend.write_valve_voltage(1.0)
     assert port.fw.armed and not port.fw.timed_out
     assert port.fw.code == backend.dac.code(1.0)
+
+
+def slewed_serial_backend(monkeypatch, max_rate=2.0e7):
+    """Return a serial backend at ``max_rate`` [Pa/s], open on a fake port, one sample read."""
+    monkeypatch.setattr(serial, "Serial", SlowHostPort)
+    backend = SerialBackend(SerialParams(), max_rate=max_rate, valve=ValveScale())
+    backend.open()
+    backend.read_position_voltage()  # takes the board's ACK of SLEW
+    return backend, SlowHostPort.last.fw
+
+
+def slew_pressure(fw, step):
+    """Pressure change [Pa] of ``step`` DAC codes on the board ``fw``."""
+    return fw.pressure(step) - fw.pressure(0)
+
+
+def test_serial_open_sends_the_rate_limit_as_the_largest_step_per_board_period(monkeypatch):
+    backend, fw = slewed_serial_backend(monkeypatch)
+    per_period = 2.0e7 * fw.rig.params.dt  # 20 kPa per 1 ms period
+    assert slew_pressure(fw, fw.max_step) <= per_period < slew_pressure(fw, fw.max_step + 1)
+    assert backend.status()["board_slew"] == fw.max_step
+
+
+def test_serial_slew_step_is_at_least_one_code(monkeypatch):
+    backend, fw = slewed_serial_backend(monkeypatch, max_rate=1.0e3)  # 1 Pa per period
+    assert fw.max_step == 1
+
+
+def test_serial_live_tightening_of_the_rate_is_sent_to_the_board(monkeypatch):
+    backend, fw = slewed_serial_backend(monkeypatch)
+    before = fw.max_step
+    backend.retune(DriverParams(limits=ValveLimits(max_rate=1.0e7)))
+    assert fw.max_step == backend.slew_step() < before
+    backend.read_position_voltage()
+    assert backend.status()["board_slew"] == fw.max_step
+
+
+def test_serial_without_a_rate_sends_no_slew(monkeypatch):
+    monkeypatch.setattr(serial, "Serial", SlowHostPort)
+    SerialBackend(SerialParams()).open()
+    assert SlowHostPort.last.fw.max_step is None
+
+
+def test_serial_from_params_takes_the_driver_rate_limit():
+    backend = SerialBackend.from_params(DriverParams(limits=ValveLimits(max_rate=1.0e7)))
+    assert backend.max_rate == 1.0e7
 
 
 def test_serial_retune_takes_the_live_link_tolerances():

@@ -172,3 +172,53 @@ def test_vented_at_reads_when_the_valve_was_vented_for_good():
           Event(2.0, "dac", 0, 5e3, ""), Event(3.0, "dac", 900, 1.1e5, ""),
           Event(4.0, "timeout", 0, 5e3, "")]
     assert (vented_at(ev, 1.5), vented_at(ev, 4.5), vented_at(ev[:4], 1.5)) == (4.0, 4.5, None)
+
+
+def slewing_host(step, valves=1):
+    """An armed :class:`Host` whose board slews at most ``step`` codes per period."""
+    h = Host(valves=valves)
+    h.send(P.Type.ARM, P.pack_u16(100))
+    (ack,) = h.send(P.Type.SLEW, P.pack_u16(step))
+    assert P.unpack(P.Ack, ack.payload) == P.Ack(P.Type.SLEW, h.seq)
+    return h
+
+
+def test_a_burst_of_commands_read_in_one_period_moves_the_valve_one_step_per_period():
+    # The link delivered five rate-limited COMMANDs at once: the valve still
+    # moves at most ``step`` codes per board period (issue 7).
+    h = slewing_host(10)
+    burst = b"".join(P.encode(P.Type.COMMAND, 10 + i, P.pack_u16(10 * i)) for i in range(1, 6))
+    h.fw.receive(burst, h.t)
+    assert [h.tick().dac for _ in range(6)] == [10, 20, 30, 40, 50, 50]
+
+
+def test_slew_limits_each_valve_of_a_pair():
+    h = slewing_host(10, valves=2)
+    h.send(P.Type.COMMAND, P.pack_codes([3000, 25]))
+    s = [h.tick() for _ in range(3)]
+    assert [(x.dac, x.dac2) for x in s] == [(10, 10), (20, 20), (30, 25)]
+
+
+def test_a_vent_is_not_slew_limited():
+    h = slewing_host(10)
+    h.send(P.Type.COMMAND, P.pack_u16(100))
+    assert [h.tick().dac for _ in range(10)][-1] == 100
+    h.send(P.Type.VENT)
+    assert h.tick().dac == VENT_CODE
+
+
+def test_the_command_timeout_vents_at_once_under_a_slew_limit():
+    h = slewing_host(10)
+    h.send(P.Type.COMMAND, P.pack_u16(100))
+    for _ in range(10):
+        h.tick()
+    h.tick(0.2)  # past the 100 ms timeout
+    assert h.fw.code == VENT_CODE and h.fw.timed_out
+
+
+def test_hello_clears_the_slew_limit():
+    h = slewing_host(10)
+    h.send(P.Type.HELLO)
+    h.send(P.Type.ARM, P.pack_u16(100))
+    h.send(P.Type.COMMAND, P.pack_u16(1000))
+    assert h.tick().dac == 1000
