@@ -175,7 +175,7 @@ def test_vented_at_reads_when_the_valve_was_vented_for_good():
 
 
 def slewing_host(step, valves=1):
-    """An armed :class:`Host` whose board slews at most ``step`` codes per period."""
+    """Return an armed :class:`Host` whose board slews at most ``step`` codes per period."""
     h = Host(valves=valves)
     h.send(P.Type.ARM, P.pack_u16(100))
     (ack,) = h.send(P.Type.SLEW, P.pack_u16(step))
