@@ -561,7 +561,7 @@ class Event(NamedTuple):
     """One line of an emulator record."""
 
     t: float  # monotonic time [s] (the same clock in every process of this machine)
-    event: str  # start, hello, arm, dac, vent, timeout, fault, stop
+    event: str  # start, hello, arm, slew, dac, vent, timeout, fault, stop
     code: int  # (first) valve's DAC code after the event
     pressure: float  # pressure command the (first) valve got [Pa]
     detail: str
