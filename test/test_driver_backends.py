@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 import pytest
 import serial
 
+from pma_epsmc.driver import protocol as P
 from pma_epsmc.driver.backend import BackendError, BackendUnavailable, SelfVented
 from pma_epsmc.driver.chain import ValveLimits, ValveScale
 from pma_epsmc.driver.comedi import ComediBackend, ComediParams, ComediRange, load_library
@@ -462,6 +463,29 @@ def test_serial_live_tightening_of_the_rate_is_sent_to_the_board(monkeypatch):
     assert fw.max_step == backend.slew_step() < before
     backend.read_position_voltage()
     assert backend.status()["board_slew"] == fw.max_step
+
+
+class OlderBoardPort(SlowHostPort):
+    """:class:`SlowHostPort` on a board that predates SLEW: it answers NAK UNKNOWN_TYPE."""
+
+    def write(self, data):
+        (frame,) = P.Decoder().feed(data)
+        if frame.type == P.Type.SLEW:
+            self.waiting += self.fw.receive(P.encode(0x7F, frame.seq), self.now)
+        else:
+            super().write(data)
+
+
+def test_serial_on_a_board_without_slew_keeps_driving_and_reports_no_board_slew(monkeypatch):
+    monkeypatch.setattr(serial, "Serial", OlderBoardPort)
+    backend = SerialBackend(SerialParams(), max_rate=2.0e7)
+    backend.open()
+    backend.enable()
+    for _ in range(5):
+        backend.read_position_voltage()
+        backend.write_valve_voltage(1.0)
+    assert backend.status()["board_slew"] == 0 and backend.status()["naks"] == 1
+    assert OlderBoardPort.last.fw.armed
 
 
 def test_serial_without_a_rate_sends_no_slew(monkeypatch):
