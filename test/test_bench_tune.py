@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -143,6 +144,41 @@ def test_cost_penalises_only_overshoot_beyond_limit():
     above = cost(track_m, {"overshoot_m": settings.overshoot_limit + 1e-3}, settings)
     assert below == pytest.approx(1e-4 + settings.w_max * 2e-4)
     assert above == pytest.approx(below + settings.w_overshoot * 1e-3)
+
+
+def test_cost_adds_the_trip_penalty_for_each_run_that_tripped():
+    settings = TuneSettings()
+    track_m = {"mean_abs_error_m": 1e-4, "max_error_m": 2e-4, "chattering_index": 1.0}
+    calm = cost(track_m, {"overshoot_m": 0.0}, settings)
+    assert cost(track_m, {"overshoot_m": 0.0}, settings, 1) == pytest.approx(
+        calm + settings.w_trip)
+    assert cost(track_m, {"overshoot_m": 0.0}, settings, 2) == pytest.approx(
+        calm + 2 * settings.w_trip)
+    assert settings.w_trip >= 1.0  # as bad as a diverged run: no stable run costs that
+
+
+#: SMC's boundary layer as the first tuning over the corners left it: from rest it trips
+#: the oscillation supervisor on the nominal rig (BENCHMARKS.md section 14).
+TRIPPING_SMC_PHI = 0.00365215
+
+
+def test_gains_that_trip_the_oscillation_supervisor_pay_the_penalty():
+    gains = dataclasses.replace(load_gains()["smc"], phi=TRIPPING_SMC_PHI)
+    task = ("smc", gains, load_model(), RigParams())
+    settings = TuneSettings()
+    penalised = rig_cost((*task, settings))
+    plain = rig_cost((*task, dataclasses.replace(settings, w_trip=0.0)))
+    assert plain < 0.1  # finite and small without the penalty: the trip is what costs
+    runs_tripped = (penalised - plain) / settings.w_trip  # one or both of the two runs
+    assert round(runs_tripped) in (1, 2) and runs_tripped == pytest.approx(round(runs_tripped))
+
+
+def test_the_shipped_gains_pay_no_trip_penalty():
+    settings = TuneSettings()
+    for name in REGISTRY:
+        task = (name, load_gains()[name], load_model(), RigParams())
+        assert rig_cost((*task, settings)) == rig_cost(
+            (*task, dataclasses.replace(settings, w_trip=0.0))), name
 
 
 def test_cost_of_a_diverged_run_is_large_and_finite():

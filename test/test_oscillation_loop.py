@@ -17,7 +17,7 @@ from pma_epsmc.control.laws import LoopConfig, make, REGISTRY
 from pma_epsmc.control.reference import RefSample
 from pma_epsmc.control.safety import SafetyConfig, SafetyMode, Supervisor
 from pma_epsmc.experiments.closedloop import run, Supervised
-from pma_epsmc.experiments.scenarios import PAPER_REFERENCE, Recovery, track
+from pma_epsmc.experiments.scenarios import oscillation_trip, PAPER_REFERENCE, Recovery, track
 from pma_epsmc.params.shipped import load_gains, load_model
 from pma_epsmc.sim.rig import RigParams, SimRig
 
@@ -107,3 +107,14 @@ def test_a_switch_of_law_does_not_trip(old, new):
 
     run_from_rest(loop, PAPER_REFERENCE, 8.0, switch)
     assert loop.law is fresh and loop.trips == []
+
+
+@pytest.mark.parametrize("phi, trips", [(0.00365215, True), (None, False)])
+def test_the_tuning_replay_trips_where_the_supervised_loop_does(phi, trips):
+    """The tuner's trip check on a bare run (SMC's first tuned boundary layer trips)."""
+    gains = GAINS["smc"] if phi is None else dataclasses.replace(GAINS["smc"], phi=phi)
+    loop = supervised("smc", gains)
+    run_from_rest(loop, PAPER_REFERENCE, 5.0)
+    bare = track("smc", gains, MODEL, RIG, 5.0)
+    assert bool(loop.trips) is trips
+    assert bool(oscillation_trip(bare, LOOP)) is trips

@@ -53,7 +53,9 @@ def _cost_lines(text: str, names: set[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     """Tune the requested controllers and write the gains file."""
     optimiser = args.optimiser or ("nelder-mead" if args.family is None else "scipy")
-    settings = TuneSettings(budget=args.budget, seed=args.seed, optimiser=optimiser)
+    # The nominal tuning reproduces the paper-reproduction gains: no trip penalty there.
+    settings = TuneSettings(budget=args.budget, seed=args.seed, optimiser=optimiser,
+                            w_trip=0.0 if args.family is None else TuneSettings.w_trip)
     out = args.out or (shipped.NOMINAL_GAINS_FILE if args.family is None else shipped.GAINS_FILE)
     model = shipped.load_model(args.model)
     rig_params = RigParams.load(args.plant) if args.plant else RigParams()
@@ -114,7 +116,10 @@ def run(args: argparse.Namespace) -> int:
         f"(chattering index - 1), steady window, {settings.push_force:g} N push from "
         f"{settings.push_at:g} s; + {settings.w_overshoot:g} x overshoot beyond "
         f"{settings.overshoot_limit * 1e3:g} mm after a {settings.hold_for:g} s hold at "
-        f"{settings.hold_at:g} s\n"
+        f"{settings.hold_at:g} s"
+        + (f"; + {settings.w_trip:g} m for each of the two runs on which the oscillation "
+           f"supervisor (default safety.*) trips" if settings.w_trip else "")
+        + "\n"
     ) + "\n".join(line for n in result for line in (lines.get(n) or kept.get(n),) if line)
     shipped.save_gains(out, result, header)
     print(f"wrote {out}")

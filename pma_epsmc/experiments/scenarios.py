@@ -15,6 +15,7 @@ import numpy as np
 from pma_epsmc.control.laws import LoopConfig, make, REGISTRY
 from pma_epsmc.control.model import PmaModel
 from pma_epsmc.control.reference import Reference, Sinusoid
+from pma_epsmc.control.safety import SafetyConfig, Supervisor
 from pma_epsmc.experiments.closedloop import Event, run, Trace
 from pma_epsmc.experiments.metrics import chattering_index, max_error, mean_abs_error
 from pma_epsmc.params.spec import param, validate
@@ -86,6 +87,21 @@ def track(
     rig = SimRig(rig_params)
     rig.reset()
     return run(law, rig, reference, duration, event)
+
+
+def oscillation_trip(trace: Trace, loop: LoopConfig, safety: Optional[SafetyConfig] = None) -> str:
+    """
+    Why the controller node's oscillation supervisor would trip on ``trace``, or ``""``.
+
+    Replays the run's commands and samples, as the node feeds them, through the
+    detector of a :class:`~pma_epsmc.control.safety.Supervisor` with ``safety``
+    (default: the node's ``safety.*`` defaults, as shipped) and ``loop``'s valve
+    range: what the law behind the supervisor
+    (:class:`~pma_epsmc.experiments.closedloop.Supervised`) meets up to its trip,
+    wherever the supervisor's rate limit does not act.
+    """
+    sup = Supervisor(safety or SafetyConfig(), loop.p_min, loop.p_max, period=loop.nominal_dt)
+    return sup.detector.replay(trace.t.tolist(), trace.u.tolist(), trace.y.tolist(), loop.p_min)
 
 
 def tracking_metrics(trace: Trace, t_steady: float) -> dict[str, float]:

@@ -17,7 +17,11 @@ index - 1)`` of a tracking run on which a patient starts resisting with a
 constant force halfway through the steady window (robustness to a disturbance,
 on the nominal plant), plus ``w_overshoot`` times the overshoot beyond
 ``overshoot_limit`` after a hold-and-release run: a person is attached, so
-resuming safely is a constraint of the job, as stiff for every law.  The
+resuming safely is a constraint of the job, as stiff for every law.  Each of
+the two runs on which the controller node's oscillation supervisor (its
+shipped ``safety.*``) would trip adds ``w_trip``: gains that the node would
+vent are no candidates, for any law (the nominal tuning, which reproduces the
+paper's gains, leaves it at 0: ``pma-epsmc tune`` without ``--family``).  The
 tuning hold is shorter and earlier than the benchmark's, and the benchmark's
 loads are masses, not this force.
 
@@ -44,10 +48,11 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from pma_epsmc.control.laws import REGISTRY
+from pma_epsmc.control.laws import LoopConfig, REGISTRY
 from pma_epsmc.control.model import PmaModel
 from pma_epsmc.experiments.parallel import Mapper
 from pma_epsmc.experiments.scenarios import (
+    oscillation_trip,
     Push,
     Recovery,
     recovery_metrics,
@@ -83,6 +88,11 @@ class TuneSettings:
     overshoot_limit: float = param(
         1e-3, 0.0, 0.1, "overshoot after release that the cost tolerates", "m"
     )
+    w_trip: float = param(
+        1.0, 0.0, 100.0,
+        "cost per tuning run on which the node's oscillation supervisor trips (a diverged "
+        "evaluation costs 1 m)", "m",
+    )
     push_force: float = param(
         -10.0, -1e3, 1e3, "external force in the tracking run (negative resists)", "N"
     )
@@ -101,15 +111,22 @@ class TuneSettings:
         validate(self)
 
 
-def cost(metrics: dict[str, float], recovery: dict[str, float], settings: TuneSettings) -> float:
-    """Return the tuning cost [m] of a tracking run's and a recovery run's metrics."""
+def cost(
+    metrics: dict[str, float], recovery: dict[str, float], settings: TuneSettings,
+    tripped: int = 0,
+) -> float:
+    """
+    Return the tuning cost [m] of a tracking run's and a recovery run's metrics.
+
+    ``tripped``: how many of the two runs tripped the oscillation supervisor.
+    """
     value = (
         metrics["mean_abs_error_m"]
         + settings.w_max * metrics["max_error_m"]
         + settings.w_chatter * (metrics["chattering_index"] - 1.0)
         + settings.w_overshoot * max(0.0, recovery["overshoot_m"] - settings.overshoot_limit)
     )
-    return value if math.isfinite(value) else 1.0
+    return (value if math.isfinite(value) else 1.0) + settings.w_trip * tripped
 
 
 def family_cost(costs: Sequence[float], settings: TuneSettings) -> float:
@@ -131,9 +148,13 @@ def rig_cost(task: tuple[str, Any, PmaModel, RigParams, TuneSettings]) -> float:
     name, gains, model, rig, settings = task
     hold = Recovery(t_hold=settings.hold_at, hold_duration=settings.hold_for)
     push = Push(force=settings.push_force, t_on=settings.push_at)
-    trace = track(name, gains, model, rig, settings.duration, event=push.event())
-    held = track(name, gains, model, rig, hold.t_release + hold.window, event=hold.event())
-    return cost(tracking_metrics(trace, steady_start()), recovery_metrics(held, hold), settings)
+    loop = LoopConfig(nominal_dt=rig.dt)
+    trace = track(name, gains, model, rig, settings.duration, event=push.event(), loop=loop)
+    held = track(name, gains, model, rig, hold.t_release + hold.window, event=hold.event(),
+                 loop=loop)
+    tripped = sum(bool(oscillation_trip(run, loop)) for run in (trace, held))
+    return cost(tracking_metrics(trace, steady_start()), recovery_metrics(held, hold), settings,
+                tripped)
 
 
 def nelder_mead_bounded(
