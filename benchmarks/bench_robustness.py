@@ -4,10 +4,10 @@ Issue 9, part 3, in one command: robust tuning, the robustness bench, the accept
 ``python benchmarks/bench_robustness.py --tune`` runs
 
 1. ``pma-epsmc tune --family --samples 8 --budget 200 --start config/gains_robust_start.yaml
-   --only epsmc fuzzy``, then the same with ``--corners --only smc psmc pid`` (every law
-   over the same 8 rigs of config/rig_family.yaml, SMC, PSMC and PID also over its 3
-   corners, from the nominal gains with each law's robust variant switched on; writes the
-   shipped config/gains_tuned.yaml), timed;
+   --corners`` (every law over the same 11 rigs: 8 drawn from config/rig_family.yaml and
+   its 3 corners, with the same optimiser, budget, seed and cost, a trip of the oscillation
+   supervisor included, from the nominal gains with each law's robust variant switched on;
+   writes the shipped config/gains_tuned.yaml), timed;
 2. ``pma-epsmc bench --family --samples 50 --seed 0 --json PATH`` (50 other rigs, five
    references, box plots), timed;
 
@@ -113,12 +113,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     times = []
     if args.tune:
-        tune = ["tune", "--family", "--samples", "8", "--budget", "200",
-                "--start", "config/gains_robust_start.yaml"]
-        wall, cpu = timed(tune + ["--only", "epsmc", "fuzzy"])
-        wall_c, cpu_c = timed(tune + ["--corners", "--only", "smc", "psmc", "pid"])
-        times.append(("robust tune, budget 200, 5 laws (8 rigs; smc, psmc, pid + 3 corners)",
-                      wall + wall_c, cpu + cpu_c, 15 * 60))
+        wall, cpu = timed(["tune", "--family", "--samples", "8", "--budget", "200",
+                           "--start", "config/gains_robust_start.yaml", "--corners"])
+        times.append(("robust tune, budget 200, 5 laws, 8 rigs + 3 corners", wall, cpu,
+                      15 * 60))
     wall, cpu = timed(["bench", "--family", "--samples", str(args.samples), "--seed",
                        str(args.seed), "--json", args.json, "--figures", args.figures,
                        "--quiet"])
