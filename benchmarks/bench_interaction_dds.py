@@ -66,6 +66,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from pma_epsmc.control.interaction import joint_torque
 from pma_epsmc.control.model import PmaModel
 from pma_epsmc.control.transmission import Transmission
+from pma_epsmc.experiments.metrics import overshoot, swings
 from pma_epsmc.nodes.common import EVENT_QOS, from_sec, make_executor, spin_until
 from pma_epsmc.nodes.controller_node import STATE_FIELDS
 from pma_epsmc.nodes.demo import default_domain_id, Nodes
@@ -261,8 +262,6 @@ def figures(r: dict[str, Any], model: PmaModel, joint: Transmission) -> dict[str
     t_after = np.array([t for t, _ in after]) * 1e-9
     dq = np.array([q for _, q in after]) - HOLD
     outside = np.nonzero(np.abs(dq) > BAND)[0]
-    sides = [int(np.sign(e)) for e in dq[outside]]
-    swings = sum(1 for a, b in zip(sides, sides[1:]) if a != b)
     valve = PairParams.load(KNEE).valve
     out = {
         "law_max_nm": law_max,
@@ -279,9 +278,8 @@ def figures(r: dict[str, Any], model: PmaModel, joint: Transmission) -> dict[str
         "valve_kpa": (min(valves) / 1e3, max(valves) / 1e3),
         "range_kpa": (valve.p_min / 1e3, valve.p_max / 1e3),
         "settle_s": (t_after[outside[-1]] - t_after[0]) if len(outside) else 0.0,
-        "overshoot_deg": math.degrees(max(0.0, float(np.max(-np.sign(dq[0]) * dq))))
-        if len(dq) else math.nan,
-        "swings": swings,
+        "overshoot_deg": math.degrees(overshoot(dq)),
+        "swings": swings(dq, BAND),
         "oscillation_trips": oscillation_trips(rec),
         "samples": len(samples),
     }

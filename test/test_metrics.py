@@ -1,4 +1,4 @@
-"""Tracking metrics of eq. 25, total variation, zero-phase low-pass and chattering index."""
+"""Tracking metrics of eq. 25, total variation, zero-phase low-pass, chattering, return."""
 
 import math
 
@@ -10,6 +10,8 @@ from pma_epsmc.experiments.metrics import (
     lowpass_zero_phase,
     max_error,
     mean_abs_error,
+    overshoot,
+    swings,
     total_variation,
 )
 
@@ -157,3 +159,27 @@ def test_chattering_index_ignores_units_and_offset(scale, shift):
 def test_chattering_index_cutoff_matters():
     u = PRESSURE + sine(10.0, 1.0e4)
     assert chattering_index(u, DT, cutoff_hz=50.0) < chattering_index(u, DT, cutoff_hz=2.0)
+
+
+# --- a return to zero: overshoot and swings -------------------------------------------------
+
+
+@pytest.mark.parametrize("e, past", [
+    ([-3.0, -1.0, 0.0], 0.0),  # ends on zero
+    ([-3.0, -1.0, 0.4, 0.1], 0.4),  # past it by 0.4
+    ([2.0, 0.5, -0.7, 0.2], 0.7),  # from above
+    ([-3.0, -4.0, -2.0], 0.0),  # never reaches it
+])
+def test_overshoot_is_how_far_past_zero_the_return_goes(e, past):
+    assert overshoot(np.array(e)) == pytest.approx(past)
+
+
+@pytest.mark.parametrize("e, n", [
+    ([-3.0, -1.0, 0.4, 0.1], 0),  # past zero, inside the band: no swing
+    ([-3.0, 0.6, 0.2], 1),  # once past the band
+    ([-3.0, 0.6, -0.2, -0.7, 0.0], 2),  # back past it again: an oscillation
+    ([3.0, -0.6, 0.7, -0.9, 0.3], 3),
+    ([0.1, -0.2, 0.3], 0),  # never outside the band
+])
+def test_swings_count_side_changes_beyond_the_band(e, n):
+    assert swings(np.array(e), 0.5) == n

@@ -20,14 +20,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable, Optional
+from pathlib import Path
+from typing import Callable, Optional, Union
 
 import numpy as np
 
 from pma_epsmc.control.allocation import AllocationSpec, PairSplit
+from pma_epsmc.control.interaction import InteractionConfig, InteractionLimiter
 from pma_epsmc.control.laws.base import Controller, LoopConfig
+from pma_epsmc.control.laws.epsmc import EpsmcGains
+from pma_epsmc.control.model import PmaModel
 from pma_epsmc.control.reference import Reference, RefSample
+from pma_epsmc.control.safety import SafetyConfig, Supervisor
+from pma_epsmc.control.transmission import Transmission
+from pma_epsmc.experiments.closedloop import Supervised
 from pma_epsmc.experiments.metrics import max_error, mean_abs_error
+from pma_epsmc.params.files import load_param_file
+from pma_epsmc.params.spec import from_mapping
 from pma_epsmc.sim.pair import SimPair
 
 
@@ -99,6 +108,41 @@ class JointRig:
     def step(self) -> None:
         """Advance one period."""
         self.pair.step()
+
+
+@dataclass(frozen=True)
+class PairController:
+    """What a parameter file gives the controller node of a pair: model, EPSMC, allocation."""
+
+    model: PmaModel  # the identified model, in the law's units (arc length)
+    epsmc: EpsmcGains  # every EPSMC gain the file sets, over EpsmcGains' defaults
+    allocation: AllocationSpec  # the file's pair.* (co-contraction, floor, range)
+
+    @classmethod
+    def load(cls, path: Union[str, Path]) -> "PairController":
+        """Read the ``controller`` node's ``model.*``, ``epsmc.*`` and ``pair.*`` of ``path``."""
+        cfg = load_param_file(path, "controller")
+        pair = {k: v for k, v in cfg.get("pair", {}).items() if k != "enabled"}
+        return cls(from_mapping(PmaModel, cfg.get("model", {})),
+                   from_mapping(EpsmcGains, cfg.get("epsmc", {})),
+                   from_mapping(AllocationSpec, pair))
+
+
+def limited(law: Controller, rig: JointRig, model: PmaModel,
+            cfg: InteractionConfig) -> Supervised:
+    """
+    Return ``law`` behind the node's supervisor and the interaction limits ``cfg`` on ``rig``.
+
+    The limits see the law's model through the pulley (the law's metres are
+    ``r q``); the supervisor starts with the precharge's balanced command in
+    force, so call it after ``rig.reset()``.
+    """
+    loop = rig.loop
+    limits = InteractionLimiter(cfg, model, Transmission(kind="revolute", radius=rig.radius),
+                                loop.p_min, loop.p_max, loop.nominal_dt)
+    sup = Supervisor(SafetyConfig(), loop.p_min, loop.p_max)
+    sup.limiter.reset(rig.u_mid)
+    return Supervised(law, sup, limits)
 
 
 def scaled(reference: Reference, k: float) -> Reference:

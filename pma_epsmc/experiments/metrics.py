@@ -1,4 +1,4 @@
-"""Tracking and chattering metrics (eq. 25 and the package's chattering index)."""
+"""Tracking, chattering and return metrics (eq. 25, the package's chattering index, swings)."""
 
 from __future__ import annotations
 
@@ -27,6 +27,25 @@ def mean_abs_error(xd: np.ndarray, x: np.ndarray) -> float:
 def total_variation(u: np.ndarray) -> float:
     """Sum of the absolute sample-to-sample changes of ``u``."""
     return float(np.sum(np.abs(np.diff(np.asarray(u, float)))))
+
+
+def overshoot(e: np.ndarray) -> float:
+    """Return how far the error ``e`` goes past zero on the side opposite ``e[0]`` (>= 0)."""
+    e = np.asarray(e, float)
+    return max(0.0, float(np.max(-np.sign(e[0]) * e))) if e.size else math.nan
+
+
+def swings(e: np.ndarray, band: float) -> int:
+    """
+    Return how many times the error ``e`` changes side beyond ``+-band``.
+
+    Only the samples outside the band count: a return from one side that ends
+    inside the band is 0, one that overshoots past it 1, one that comes back
+    past it again 2 (an oscillation, as the interaction benchmarks judge it).
+    """
+    e = np.asarray(e, float)
+    sides = np.sign(e[np.abs(e) > band])
+    return int(np.count_nonzero(sides[1:] != sides[:-1]))
 
 
 Biquad = tuple[tuple[float, float, float], tuple[float, float]]
