@@ -35,6 +35,13 @@
 #   section 8) from EpsmcGains' defaults, which epsmc.* pins (without them the node would take
 #   gains_file's, the single muscle's: its disturbance observer, which the knee's tuning never
 #   ran, rebounds 12 deg after a push released by interaction.*, BENCHMARKS.md section 12);
+#   H then raised from the tuned 7.82741 to 2 sqrt(I), I as tuned: eq. 11 in eq. 6 leaves
+#   the joint's error e'' + H e' + I e = -Kp (p - x) - d, and once a large error has the
+#   proxy dragged along with the joint (its sliding force overpowered: Gamma / Kp = 8 um)
+#   the coupling is small and the tuned H damped that return at 0.35 of critical: a push
+#   let go came back 26 % past the hold and swung twice (BENCHMARKS.md section 12).
+#   Critically damped it comes back without overshoot; the gait's steady errors offline
+#   0.64 / 0.25 deg (tuned H: 0.64 / 0.20; test/test_interaction_knee.py);
 #   the other laws' gains are not set here (gains_file's are the single muscle's, and the
 #   oscillation supervisor trips on some of them: take them from the benchmark's output).
 #   Limits in rad: the workspace 3.4-61.9 deg inside the muscles' stops (1.0-64.0 deg),
@@ -120,7 +127,7 @@
       B1d: -0.0074622372060191905
       g: 9.81
     epsmc:
-      H: 7.82741
+      H: 22.3485
       I: 124.863
       Kp: 8279.34
       Gamma: 0.0625271

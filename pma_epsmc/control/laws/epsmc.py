@@ -12,6 +12,13 @@ a sliding force of magnitude below ``Gamma`` instead of chattering.  The
 explicit ``sgn`` of a naive forward-Euler step is kept as ``sgn_mode:
 explicit`` so the difference can be shown.
 
+Large errors: eq. 11 in eq. 6 leaves the muscle's error ``e = xd - x`` the
+dynamics ``e'' + H e' + I e = -Kp (p - x) - d``.  An error larger than the
+proxy can lead (a push, a held joint let go: ``Kp |p - x|`` beyond ``Gamma``,
+the proxy dragged along with the muscle) leaves the coupling small, and the
+return follows ``e'' + H e' + I e = -d`` alone: with ``H < 2 sqrt(I)``
+(underdamped) it comes back past zero (BENCHMARKS.md section 12, the knee).
+
 Beyond the paper, ``disturbance: eso``: the closed loop of eq. 12 leaves the
 steady error ``e = -d / (Kp + I)`` for a constant lumped disturbance ``d`` of
 eq. 6 (a model error, a load, a push), since the integral of eq. 10 acts on
