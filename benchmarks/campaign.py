@@ -949,8 +949,12 @@ class ControllerRig(Rig):
     def finish(self, trial: Trial) -> None:
         """As for every rig; a latched e-stop or sensor fault makes the rig dirty."""
         super().finish(trial)
-        if (self.graph.diag(self.controller) or {}).get("mode") in ("estop", "timeout"):
+        values = self.graph.diag(self.controller) or {}
+        if values.get("mode") in ("estop", "timeout"):
             self.dirty = True
+        if trial.vent is not None and trial.vent.what == "sensor loss":
+            trial.note(f"the controller's vent {values.get('sensor_vent_late_ms', '?')} ms "
+                       "after its timeout")
 
     def close(self) -> None:
         """Stop the controller and the feed."""

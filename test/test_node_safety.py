@@ -303,6 +303,19 @@ def test_a_reference_after_the_sensor_timeout_vents_in_its_own_callback(unspun):
     assert [m.fluid_pressure for m in sent[n:]] == [P_MIN]
 
 
+def test_the_vent_reports_how_long_after_the_timeout_it_went_out(unspun):
+    """The sensor-loss vent's lateness, on ``/diagnostics``: from the timeout, not its tick."""
+    node, sent = unspun
+    after_the_timeout(node)  # 2 ms past the timeout
+    node._on_point(JointTrajectoryPoint(positions=[0.01]))
+    assert sent[-1].fluid_pressure == P_MIN
+    assert node.vent_late == pytest.approx(0.002, abs=1e-8)
+    node.get_clock().set_ros_time_override(Time(seconds=T0 + 2 * TIMEOUT))
+    node._on_point(JointTrajectoryPoint(positions=[0.01]))  # the fault goes on: no new vent
+    assert sent[-1].fluid_pressure == P_MIN
+    assert node.vent_late_max == pytest.approx(0.002, abs=1e-8)
+
+
 def test_the_watchdog_does_not_vent_again_before_half_a_timeout(unspun):
     node, sent = unspun
     t = after_the_timeout(node)
@@ -314,6 +327,52 @@ def test_the_watchdog_does_not_vent_again_before_half_a_timeout(unspun):
     node.get_clock().set_ros_time_override(Time(seconds=t + 0.6 * TIMEOUT))
     node._on_sample(sample_at(t + 0.6 * TIMEOUT, float("nan")))
     assert [m.fluid_pressure for m in sent[n:]] == [P_MIN]
+
+
+class FakeClock:
+    """Stand-in for the watchdog's steady clock: ``step`` s pass a reading, up to ``end``."""
+
+    def __init__(self, t: float) -> None:
+        self.t, self.step, self.end = t, 0.0, t
+
+    def now(self) -> Time:
+        self.t = min(self.t + self.step, self.end)
+        return Time(seconds=self.t)
+
+
+def on_steady_time(graph, step):
+    """Return a controller on a fake steady clock, unspun, one sample answered, and its sends."""
+    node = ControllerNode(context=graph.ctx, parameter_overrides=[
+        Parameter("safety.sensor_timeout", value=TIMEOUT)])
+    sent = []
+    node.pub_commands[0].publish = sent.append
+    clock = node.watch_clock = FakeClock(T0)
+    node._on_point(JointTrajectoryPoint(positions=[0.02]))
+    node._on_sample(sample_at(node.get_clock().now().nanoseconds * 1e-9, 0.0))
+    assert len(sent) == 1
+    clock.t = T0 + TIMEOUT - 0.003  # the watchdog's tick, 3 ms early
+    clock.step, clock.end = step, T0 + TIMEOUT + 0.0005  # time stops 0.5 ms after the timeout
+    return node, sent
+
+
+def test_the_watchdogs_early_tick_waits_for_the_timeout_then_vents(graph):
+    node, sent = on_steady_time(graph, step=0.0005)
+    node._on_watchdog()
+    assert [m.fluid_pressure for m in sent[1:]] == [P_MIN]
+    assert node.vent_late == pytest.approx(0.0005, abs=1e-9)  # measured from the timeout
+    node.destroy_node()
+
+
+def test_a_sample_during_the_watchdogs_wait_is_answered_and_nothing_vents(graph):
+    node, sent = on_steady_time(graph, step=1e-9)  # the wait outlasts the delivery below
+    pub = graph.publisher(JointState, "joint_state")
+    graph.wait_matched(pub, "joint_state")
+    t = node.get_clock().now().nanoseconds * 1e-9
+    pub.publish(sample_at(t, 0.0))
+    node._on_watchdog()
+    assert [stamp_of(m) for m in sent[1:]] == [pytest.approx(t, abs=1e-9)]  # its answer only
+    assert node.sup.timeouts == 0
+    node.destroy_node()
 
 
 def test_a_reference_callback_first_answers_the_sample_waiting(graph, unspun):

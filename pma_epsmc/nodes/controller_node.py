@@ -90,6 +90,13 @@ STATE_FIELDS = (
 #: period of the stated bound (``sensor_timeout`` + one period) to publish the vent.
 WATCHDOG_MARGIN = 0.01
 
+#: On the steady clock the watchdog's timer ticks this long before the vent is due [s] (at
+#: most a quarter of the timeout) and the tick waits for the due instant on the CPU, taking
+#: any sample that comes meanwhile: the timer's wake-up lag (p99 0.2 ms, worst 3-5 ms seen on
+#: the 2-core VM under load, SCHED_FIFO) then does not delay the vent. Not under sim time,
+#: whose clock cannot move while a callback waits.
+WATCHDOG_LEAD = 0.005
+
 #: Serialized bytes a ``reference_trajectory`` may take per allowed point (one joint with
 #: positions, velocities, accelerations and efforts: 72 in either CDR encoding), and once
 #: for its header and joint names; a larger message is rejected unread.
@@ -153,8 +160,9 @@ class ControllerNode(Node):
         self.steady = common.steady_clock()
         #: The supervisor's time base: steady, or sim time under ``use_sim_time`` (lockstep:
         #: a stalled host is not a sensor fault; the sample stream stopping stops time).
-        self.watch_clock = (self.get_clock() if self.get_parameter("use_sim_time").value
-                            else self.steady)
+        sim_time = self.get_parameter("use_sim_time").value
+        self.watch_clock = self.get_clock() if sim_time else self.steady
+        self._lead_max = 0.0 if sim_time else WATCHDOG_LEAD
         self.rejected: dict[str, int] = {}
         self.samples = 0
         self.compute_us = Window()
@@ -195,7 +203,9 @@ class ControllerNode(Node):
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._watchdog = None
-        self._watch_after = self._watch_due = 0.0
+        self._watch_after = self._watch_due = self._lead = 0.0
+        #: Latest and longest sensor-loss vent after ``sensor_timeout`` of silence [s].
+        self.vent_late = self.vent_late_max = 0.0
         self._arm_watchdog()
         self.create_timer(self.cfg.diagnostics_period, self._publish_diagnostics,
                           clock=self.steady)
@@ -476,12 +486,16 @@ class ControllerNode(Node):
         callback then finds none) and runs the watchdog when due, so neither
         waits for more than one callback, whatever the queue holds.
         """
+        self._take_waiting()
+        self._poll_watchdog()
+
+    def _take_waiting(self) -> None:
+        """Answer the sample waiting on ``joint_state``, if any (its callback then finds none)."""
         handle = self._samples.handle
         with handle:
             taken = handle.take_message(JointState, False)
         if taken is not None:
             self._on_sample(taken[0])
-        self._poll_watchdog()
 
     def _on_point(self, msg: JointTrajectoryPoint) -> None:
         """Take a streamed set-point: positions (and, if given, velocities, accelerations)."""
@@ -650,35 +664,59 @@ class ControllerNode(Node):
         """
         (Re)create the sensor watchdog: due just after ``sensor_timeout`` of silence.
 
-        Its timer ticks every half of that (each accepted sample restarts it),
-        so while the fault lasts the safe command goes out again every half
-        timeout; input callbacks run it too when it is due (:meth:`_poll_watchdog`).
+        Its timer ticks every half of that less the lead (each accepted sample
+        restarts it), the second tick :data:`WATCHDOG_LEAD` before the due
+        instant; while the fault lasts the safe command goes out again every
+        tick; input callbacks run it too when it is due (:meth:`_poll_watchdog`).
         """
         if self._watchdog is not None:
             self.destroy_timer(self._watchdog)
         self._watch_after = self.safety.sensor_timeout + WATCHDOG_MARGIN * self.loop.nominal_dt
+        self._lead = min(self._lead_max, self._watch_after / 4)
         self._watch_due = self._now() + self._watch_after
-        self._watchdog = self.create_timer(self._watch_after / 2, self._on_watchdog,
-                                           clock=self.watch_clock)
+        self._watchdog = self.create_timer((self._watch_after - self._lead) / 2,
+                                           self._on_watchdog, clock=self.watch_clock)
 
     def _on_watchdog(self) -> None:
-        """Tick of the watchdog's timer."""
+        """Tick of the watchdog's timer: within the lead of the due instant, wait for it."""
+        if 0.0 < self._watch_due - self._now() <= self._lead:
+            self._await_due()
         self._poll_watchdog()
+
+    def _await_due(self) -> None:
+        """Wait on the CPU until the vent is due; a sample accepted meanwhile ends the wait."""
+        due = self._watch_due
+        while self._now() < due == self._watch_due:
+            self._take_waiting()
 
     def _poll_watchdog(self) -> None:
         """Run the sensor watchdog if it is due (its timer, and every input, ask)."""
-        now = self._now()
-        if now < self._watch_due:
+        now, due = self._now(), self._watch_due
+        if now < due:
             return  # a sample came since, or it ran already
-        self._watch_due = now + self._watch_after / 2
+        self._watch_due = now + (self._watch_after - self._lead) / 2  # its next tick: no wait
         self._watchdog.reset()  # its next tick then, whoever ran it now
         # Limits tightened while the stream is silent apply to what the watchdog publishes.
         self._take_params(self._t_last, self._y_last)
         mode = self.sup.check(self._now())
-        if mode == SafetyMode.TIMEOUT and self._fault_stamp is None:
+        found = mode == SafetyMode.TIMEOUT and self._fault_stamp is None
+        if found:
             self._fault_stamp = self.get_clock().now().nanoseconds * 1e-9
         if mode in (SafetyMode.TIMEOUT, SafetyMode.ESTOP, SafetyMode.OSCILLATION):
             self._publish_safe()
+        if found:
+            self._time_vent(due - self._watch_after, now - due)
+
+    def _time_vent(self, silent_since: float, tick_late: float) -> None:
+        """Record how long after the timeout the sensor-loss vent went out; warn if late."""
+        self.vent_late = self._now() - silent_since - self.safety.sensor_timeout
+        self.vent_late_max = max(self.vent_late_max, self.vent_late)
+        if self.vent_late > self.loop.nominal_dt:
+            self.get_logger().warning(
+                f"sensor-loss vent {self.vent_late * 1e3:.2f} ms after the timeout (stated: "
+                f"within one period, {self.loop.nominal_dt * 1e3:g} ms); the watchdog ran "
+                f"{tick_late * 1e3:.2f} ms after its due"
+            )
 
     def _publish_safe(self) -> None:
         """Publish the safe command now (no sample to answer: stamped with the clock)."""
@@ -719,6 +757,8 @@ class ControllerNode(Node):
             "samples": str(self.samples),
             "skipped_samples": str(self.ctrl.skipped),
             "sensor_timeouts": str(self.sup.timeouts),
+            "sensor_vent_late_ms": f"{self.vent_late * 1e3:.3f}",
+            "sensor_vent_late_max_ms": f"{self.vent_late_max * 1e3:.3f}",
             "estop_latched": str(self.sup.estopped).lower(),
             "oscillations": str(self.sup.oscillations),
             "oscillation_latched": str(self.sup.oscillating).lower(),
