@@ -334,9 +334,11 @@ class FakeClock:
 
     def __init__(self, t: float) -> None:
         self.t, self.step, self.end = t, 0.0, t
+        self.moving = lambda: True  # time stands still while this says False
 
     def now(self) -> Time:
-        self.t = min(self.t + self.step, self.end)
+        if self.moving():
+            self.t = min(self.t + self.step, self.end)
         return Time(seconds=self.t)
 
 
@@ -372,6 +374,24 @@ def test_a_sample_during_the_watchdogs_wait_is_answered_and_nothing_vents(graph)
     node._on_watchdog()
     assert [stamp_of(m) for m in sent[1:]] == [pytest.approx(t, abs=1e-9)]  # its answer only
     assert node.sup.timeouts == 0
+    node.destroy_node()
+
+
+def test_the_watchdogs_wait_answers_the_other_joints_of_its_process(graph):
+    """In a multi-joint process (``peers``) the wait does not hold the other joints up."""
+    node, sent = on_steady_time(graph, step=0.0005)
+    knee = ControllerNode(context=graph.ctx, cli_args=["--ros-args", "-r", "__ns:=/knee"])
+    knee_sent = []
+    knee.pub_commands[0].publish = knee_sent.append
+    node.peers = [knee]
+    node.watch_clock.moving = lambda: bool(knee_sent)  # no time passes until the knee answers
+    pub = graph.publisher(JointState, "/knee/joint_state")
+    graph.wait_matched(pub, "/knee/joint_state")
+    pub.publish(sample_at(knee.get_clock().now().nanoseconds * 1e-9, 0.0))
+    node._on_watchdog()
+    assert len(knee_sent) == 1
+    assert [m.fluid_pressure for m in sent[1:]] == [P_MIN]
+    knee.destroy_node()
     node.destroy_node()
 
 

@@ -204,6 +204,9 @@ class ControllerNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._watchdog = None
         self._watch_after = self._watch_due = self._lead = 0.0
+        #: The other joints' controllers in this process (:mod:`pma_epsmc.nodes.joints`),
+        #: which the watchdog's wait for its due instant keeps answering.
+        self.peers: list[ControllerNode] = []
         #: Latest and longest sensor-loss vent after ``sensor_timeout`` of silence [s].
         self.vent_late = self.vent_late_max = 0.0
         self._arm_watchdog()
@@ -475,7 +478,7 @@ class ControllerNode(Node):
         )
         return ref
 
-    def _control_first(self) -> None:
+    def control_first(self) -> None:
         """
         Before any other input: a sample waiting, then the watchdog if it is due.
 
@@ -486,20 +489,16 @@ class ControllerNode(Node):
         callback then finds none) and runs the watchdog when due, so neither
         waits for more than one callback, whatever the queue holds.
         """
-        self._take_waiting()
-        self._poll_watchdog()
-
-    def _take_waiting(self) -> None:
-        """Answer the sample waiting on ``joint_state``, if any (its callback then finds none)."""
         handle = self._samples.handle
         with handle:
             taken = handle.take_message(JointState, False)
         if taken is not None:
             self._on_sample(taken[0])
+        self._poll_watchdog()
 
     def _on_point(self, msg: JointTrajectoryPoint) -> None:
         """Take a streamed set-point: positions (and, if given, velocities, accelerations)."""
-        self._control_first()
+        self.control_first()
         n = len(msg.positions)
         if n != 1 or len(msg.velocities) > 1 or len(msg.accelerations) > 1 or (
             msg.accelerations and not msg.velocities
@@ -619,7 +618,7 @@ class ControllerNode(Node):
         point, reason = command_point(msg, self.cfg.joint_name)
         if point is None:
             self._reject(reason)
-            self._control_first()
+            self.control_first()
             return
         self._on_point(point)
 
@@ -633,7 +632,7 @@ class ControllerNode(Node):
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: vent at once and latch (also disables the law) until ~/reset."""
         if not msg.data:
-            self._control_first()
+            self.control_first()
             return
         self.sup.estop(self._now())
         self.sup.enable(False)
@@ -641,7 +640,7 @@ class ControllerNode(Node):
         self.get_logger().error("e-stop: vented, latched until ~/reset")
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
-        self._control_first()
+        self.control_first()
         on = bool(request.data)
         why = ("interaction vent latched: call reset first" if on and self.interaction.latched
                else self.sup.enable(on))
@@ -650,7 +649,7 @@ class ControllerNode(Node):
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
-        self._control_first()
+        self.control_first()
         self.sup.reset()
         self.interaction.reset()
         mode = self.sup.check(self._now())
@@ -684,10 +683,16 @@ class ControllerNode(Node):
         self._poll_watchdog()
 
     def _await_due(self) -> None:
-        """Wait on the CPU until the vent is due; a sample accepted meanwhile ends the wait."""
+        """
+        Wait on the CPU until the vent is due; a sample accepted meanwhile ends the wait.
+
+        Meanwhile it answers every joint of the process (:attr:`peers`): their
+        samples waiting, their watchdogs when due.
+        """
         due = self._watch_due
-        while self._now() < due == self._watch_due:
-            self._take_waiting()
+        while self._watch_due == due:  # until it vented, or a sample moved it
+            for node in (self, *self.peers):
+                node.control_first()
 
     def _poll_watchdog(self) -> None:
         """Run the sensor watchdog if it is due (its timer, and every input, ask)."""

@@ -62,7 +62,8 @@ def build(host: str, joint: Callable[..., Node], joint_node: str) -> list[Node]:
 
     A joint that fails to build (a bad parameter) destroys the nodes built
     before it and raises, so no half-built leg runs; a ValueError then names
-    the joint's node.
+    the joint's node. Each joint's controller knows the others (``peers``): its
+    watchdog's wait for a due vent keeps answering them.
     """
     nodes: list[Node] = [JointHost(host)]
     try:
@@ -75,6 +76,9 @@ def build(host: str, joint: Callable[..., Node], joint_node: str) -> list[Node]:
         for node in reversed(nodes):
             node.destroy_node()
         raise
+    for node in nodes[1:]:
+        if isinstance(node, controller_node.ControllerNode):
+            node.peers = [other for other in nodes[1:] if other is not node]
     return nodes
 
 
