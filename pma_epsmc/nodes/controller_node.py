@@ -90,6 +90,13 @@ STATE_FIELDS = (
 #: period of the stated bound (``sensor_timeout`` + one period) to publish the vent.
 WATCHDOG_MARGIN = 0.01
 
+#: On the steady clock the watchdog's timer ticks this long before the vent is due [s] (at
+#: most a quarter of the timeout) and the tick waits for the due instant on the CPU, taking
+#: any sample that comes meanwhile: the timer's wake-up lag (p99 0.2 ms, worst 3-5 ms seen on
+#: the 2-core VM under load, SCHED_FIFO) then does not delay the vent. Not under sim time,
+#: whose clock cannot move while a callback waits.
+WATCHDOG_LEAD = 0.005
+
 #: Serialized bytes a ``reference_trajectory`` may take per allowed point (one joint with
 #: positions, velocities, accelerations and efforts: 72 in either CDR encoding), and once
 #: for its header and joint names; a larger message is rejected unread.
@@ -153,8 +160,9 @@ class ControllerNode(Node):
         self.steady = common.steady_clock()
         #: The supervisor's time base: steady, or sim time under ``use_sim_time`` (lockstep:
         #: a stalled host is not a sensor fault; the sample stream stopping stops time).
-        self.watch_clock = (self.get_clock() if self.get_parameter("use_sim_time").value
-                            else self.steady)
+        sim_time = self.get_parameter("use_sim_time").value
+        self.watch_clock = self.get_clock() if sim_time else self.steady
+        self._lead_max = 0.0 if sim_time else WATCHDOG_LEAD
         self.rejected: dict[str, int] = {}
         self.samples = 0
         self.compute_us = Window()
@@ -195,7 +203,12 @@ class ControllerNode(Node):
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._watchdog = None
-        self._watch_after = self._watch_due = 0.0
+        self._watch_after = self._watch_due = self._lead = 0.0
+        #: The other joints' controllers in this process (:mod:`pma_epsmc.nodes.joints`),
+        #: which the watchdog's wait for its due instant keeps answering.
+        self.peers: list[ControllerNode] = []
+        #: Latest and longest sensor-loss vent after ``sensor_timeout`` of silence [s].
+        self.vent_late = self.vent_late_max = 0.0
         self._arm_watchdog()
         self.create_timer(self.cfg.diagnostics_period, self._publish_diagnostics,
                           clock=self.steady)
@@ -465,7 +478,7 @@ class ControllerNode(Node):
         )
         return ref
 
-    def _control_first(self) -> None:
+    def control_first(self) -> None:
         """
         Before any other input: a sample waiting, then the watchdog if it is due.
 
@@ -485,7 +498,7 @@ class ControllerNode(Node):
 
     def _on_point(self, msg: JointTrajectoryPoint) -> None:
         """Take a streamed set-point: positions (and, if given, velocities, accelerations)."""
-        self._control_first()
+        self.control_first()
         n = len(msg.positions)
         if n != 1 or len(msg.velocities) > 1 or len(msg.accelerations) > 1 or (
             msg.accelerations and not msg.velocities
@@ -605,7 +618,7 @@ class ControllerNode(Node):
         point, reason = command_point(msg, self.cfg.joint_name)
         if point is None:
             self._reject(reason)
-            self._control_first()
+            self.control_first()
             return
         self._on_point(point)
 
@@ -619,7 +632,7 @@ class ControllerNode(Node):
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: vent at once and latch (also disables the law) until ~/reset."""
         if not msg.data:
-            self._control_first()
+            self.control_first()
             return
         self.sup.estop(self._now())
         self.sup.enable(False)
@@ -627,7 +640,7 @@ class ControllerNode(Node):
         self.get_logger().error("e-stop: vented, latched until ~/reset")
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
-        self._control_first()
+        self.control_first()
         on = bool(request.data)
         why = ("interaction vent latched: call reset first" if on and self.interaction.latched
                else self.sup.enable(on))
@@ -636,7 +649,7 @@ class ControllerNode(Node):
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
-        self._control_first()
+        self.control_first()
         self.sup.reset()
         self.interaction.reset()
         mode = self.sup.check(self._now())
@@ -650,35 +663,65 @@ class ControllerNode(Node):
         """
         (Re)create the sensor watchdog: due just after ``sensor_timeout`` of silence.
 
-        Its timer ticks every half of that (each accepted sample restarts it),
-        so while the fault lasts the safe command goes out again every half
-        timeout; input callbacks run it too when it is due (:meth:`_poll_watchdog`).
+        Its timer ticks every half of that less the lead (each accepted sample
+        restarts it), the second tick :data:`WATCHDOG_LEAD` before the due
+        instant; while the fault lasts the safe command goes out again every
+        tick; input callbacks run it too when it is due (:meth:`_poll_watchdog`).
         """
         if self._watchdog is not None:
             self.destroy_timer(self._watchdog)
         self._watch_after = self.safety.sensor_timeout + WATCHDOG_MARGIN * self.loop.nominal_dt
+        self._lead = min(self._lead_max, self._watch_after / 4)
         self._watch_due = self._now() + self._watch_after
-        self._watchdog = self.create_timer(self._watch_after / 2, self._on_watchdog,
-                                           clock=self.watch_clock)
+        self._watchdog = self.create_timer((self._watch_after - self._lead) / 2,
+                                           self._on_watchdog, clock=self.watch_clock)
 
     def _on_watchdog(self) -> None:
-        """Tick of the watchdog's timer."""
+        """Tick of the watchdog's timer: within the lead of the due instant, wait for it."""
+        if 0.0 < self._watch_due - self._now() <= self._lead:
+            self._await_due()
         self._poll_watchdog()
+
+    def _await_due(self) -> None:
+        """
+        Wait on the CPU until the vent is due; a sample accepted meanwhile ends the wait.
+
+        Meanwhile it answers every joint of the process (:attr:`peers`): their
+        samples waiting, their watchdogs when due.
+        """
+        due = self._watch_due
+        while self._watch_due == due:  # until it vented, or a sample moved it
+            for node in (self, *self.peers):
+                node.control_first()
 
     def _poll_watchdog(self) -> None:
         """Run the sensor watchdog if it is due (its timer, and every input, ask)."""
-        now = self._now()
-        if now < self._watch_due:
+        now, due = self._now(), self._watch_due
+        if now < due:
             return  # a sample came since, or it ran already
-        self._watch_due = now + self._watch_after / 2
+        self._watch_due = now + (self._watch_after - self._lead) / 2  # its next tick: no wait
         self._watchdog.reset()  # its next tick then, whoever ran it now
         # Limits tightened while the stream is silent apply to what the watchdog publishes.
         self._take_params(self._t_last, self._y_last)
         mode = self.sup.check(self._now())
-        if mode == SafetyMode.TIMEOUT and self._fault_stamp is None:
+        found = mode == SafetyMode.TIMEOUT and self._fault_stamp is None
+        if found:
             self._fault_stamp = self.get_clock().now().nanoseconds * 1e-9
         if mode in (SafetyMode.TIMEOUT, SafetyMode.ESTOP, SafetyMode.OSCILLATION):
             self._publish_safe()
+        if found:
+            self._time_vent(due - self._watch_after, now - due)
+
+    def _time_vent(self, silent_since: float, tick_late: float) -> None:
+        """Record how long after the timeout the sensor-loss vent went out; warn if late."""
+        self.vent_late = self._now() - silent_since - self.safety.sensor_timeout
+        self.vent_late_max = max(self.vent_late_max, self.vent_late)
+        if self.vent_late > self.loop.nominal_dt:
+            self.get_logger().warning(
+                f"sensor-loss vent {self.vent_late * 1e3:.2f} ms after the timeout (stated: "
+                f"within one period, {self.loop.nominal_dt * 1e3:g} ms); the watchdog ran "
+                f"{tick_late * 1e3:.2f} ms after its due"
+            )
 
     def _publish_safe(self) -> None:
         """Publish the safe command now (no sample to answer: stamped with the clock)."""
@@ -719,6 +762,8 @@ class ControllerNode(Node):
             "samples": str(self.samples),
             "skipped_samples": str(self.ctrl.skipped),
             "sensor_timeouts": str(self.sup.timeouts),
+            "sensor_vent_late_ms": f"{self.vent_late * 1e3:.3f}",
+            "sensor_vent_late_max_ms": f"{self.vent_late_max * 1e3:.3f}",
             "estop_latched": str(self.sup.estopped).lower(),
             "oscillations": str(self.sup.oscillations),
             "oscillation_latched": str(self.sup.oscillating).lower(),
