@@ -463,6 +463,7 @@ def test_serial_live_tightening_of_the_rate_is_sent_to_the_board(monkeypatch):
     assert fw.max_step == backend.slew_step() < before
     backend.read_position_voltage()
     assert backend.status()["board_slew"] == fw.max_step
+    assert backend.status()["board_slew_refused"] is False and backend.warnings() == []
 
 
 class OlderBoardPort(SlowHostPort):
@@ -486,6 +487,21 @@ def test_serial_on_a_board_without_slew_keeps_driving_and_reports_no_board_slew(
         backend.write_valve_voltage(1.0)
     assert backend.status()["board_slew"] == 0 and backend.status()["naks"] == 1
     assert OlderBoardPort.last.fw.armed
+
+
+def test_serial_on_a_board_without_slew_warns_once_and_says_why_in_its_status(monkeypatch):
+    monkeypatch.setattr(serial, "Serial", OlderBoardPort)
+    backend = SerialBackend(SerialParams(), max_rate=2.0e7)
+    backend.open()
+    assert backend.warnings() == []  # the NAK comes with the first read
+    backend.read_position_voltage()
+    (warning,) = backend.warnings()
+    assert "refused SLEW" in warning and "UNKNOWN_TYPE" in warning
+    assert "limits.max_rate" in warning
+    assert backend.status()["board_slew_refused"] is True
+    backend.retune(DriverParams(limits=ValveLimits(max_rate=1.0e7)))  # a second SLEW, refused
+    backend.read_position_voltage()
+    assert backend.status()["naks"] == 2 and backend.warnings() == []
 
 
 def test_serial_without_a_rate_sends_no_slew(monkeypatch):

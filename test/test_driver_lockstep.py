@@ -7,7 +7,8 @@ writes between two samples, and after a fault, is exact and no test waits on
 time.  The behaviours that the state machine decides are tested without ROS
 in ``test_driver_supervisor.py``; these check the node's wiring of them:
 parameters in force at every write, faults of the sampling thread and of the
-backend, the re-arm after the backend vented by itself, ``~/reset``.
+backend, the re-arm after the backend vented by itself, ``~/reset``, the
+backend's warnings logged.
 """
 
 import itertools
@@ -17,9 +18,11 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
+from rcl_interfaces.msg import Log
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosharness import TIMEOUT, wait_for
 from sensor_msgs.msg import FluidPressure
 from std_srvs.srv import Trigger
@@ -315,3 +318,35 @@ def test_board_timeout_while_driving_latches(make_rig):
     driving(rig)
     rig.fail_read(BoardTimeout("board vented on its own command timeout (host too slow)"))
     assert latched(rig, "own command timeout")
+
+
+# --- what the backend warns of ----------------------------------------------------------
+
+
+class WarningBackend(StepBackend):
+    """A step backend with warnings the test gives it (a serial board refusing SLEW)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.pending: list[str] = []
+
+    def warnings(self) -> list[str]:
+        out, self.pending = self.pending, []
+        return out
+
+
+def test_a_backend_warning_is_logged_once_as_a_warning(make_rig):
+    rig = make_rig(backend_cls=WarningBackend, diagnostics_period=0.05)
+    logs: list[Log] = []
+    rig.probe.create_subscription(
+        Log, "/rosout", logs.append,
+        QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+    )
+    words = "refused SLEW (NAK UNKNOWN_TYPE)"
+    rig.backend.pending = [f"board /dev/pts/9 {words}: only limits.max_rate"]
+    wait_for(lambda: any(words in m.msg for m in logs), "the warning on /rosout")
+    seen = len(rig.statuses)
+    wait_for(lambda: len(rig.statuses) >= seen + 3, "three more diagnostics")
+    assert [(m.level, m.name) for m in logs if words in m.msg] == [
+        (Log.WARN, f"{rig.ns[1:]}.driver")
+    ]

@@ -138,6 +138,15 @@ class Backend(ABC):
         """Counters and facts for the diagnostics (name -> value)."""
         return {}
 
+    def warnings(self) -> list[str]:
+        """
+        Return, and forget, what the device did that the driver should log as a warning.
+
+        Each once (the driver logs what it gets); called from any of the
+        driver's threads.  Default: none.
+        """
+        return []
+
     def __enter__(self) -> "Backend":
         """Open on entering a ``with`` block."""
         self.open()

@@ -17,7 +17,10 @@ the board's own timeout vent both.
 Given the driver's ``limits.max_rate`` (and the valve's scale), the backend
 also sends it as SLEW, in DAC codes per board period, when it opens and when
 the limit is tightened live, so the board limits the valve's slew on its own
-clock whatever bunching the link does to the COMMANDs.
+clock whatever bunching the link does to the COMMANDs.  A board that
+predates SLEW refuses it (NAK): the host's own rate limit is then the only
+one, which the backend says once (:meth:`SerialBackend.warnings`) and in its
+status (``board_slew_refused``).
 """
 
 from __future__ import annotations
@@ -78,6 +81,13 @@ def _lag(sent: int, acked: int) -> int:
     return (sent - acked) & 0xFFFF
 
 
+def _nak_reason(reason: int) -> str:
+    try:
+        return P.NakReason(reason).name
+    except ValueError:
+        return f"reason {reason}"
+
+
 class SerialBackend(Backend):
     """
     The serial rig on ``port`` (or ``params.port``); ``clock`` is a steady clock [s].
@@ -104,6 +114,8 @@ class SerialBackend(Backend):
         self.valve = valve
         self.board_slew = 0  # step the board acknowledged (0: none yet, or an older board)
         self._slew_sent: dict[int, int] = {}  # seq of each SLEW -> its step
+        self.slew_refused = False  # the board answered a SLEW with NAK
+        self._warnings: collections.deque[str] = collections.deque()
         self.port_name = port or params.port
         self._clock = clock
         self._port: Any = None
@@ -221,6 +233,7 @@ class SerialBackend(Backend):
                     self._check_sample(latest)
                 elif frame.type == P.Type.NAK:
                     self.counts["naks"] += 1
+                    self._check_nak(P.unpack(P.Nak, frame.payload))
                 elif frame.type == P.Type.ACK:
                     ack = P.unpack(P.Ack, frame.payload)
                     if ack.type == P.Type.SLEW and ack.seq in self._slew_sent:
@@ -237,6 +250,25 @@ class SerialBackend(Backend):
             self._send(P.Type.HEARTBEAT)
         assert self._adc is not None
         return self._adc.volts(latest.adc)
+
+    def _check_nak(self, nak: P.Nak) -> None:
+        """Note a NAK of a SLEW (an older board) and say so once: only the host limits then."""
+        if self._slew_sent.pop(nak.seq, None) is None or self.slew_refused:
+            return
+        self.slew_refused = True
+        self._warnings.append(
+            f"board {self.port_name} refused SLEW (NAK {_nak_reason(nak.reason)}): it predates "
+            "SLEW, so only the host's limits.max_rate bounds the valve's slew; COMMANDs "
+            "the link delivers in a bunch can step the valve by more than one period's "
+            "rate (docs/serial-protocol.md)"
+        )
+
+    def warnings(self) -> list[str]:
+        """Return, and forget, what the board did that the driver should warn of (once each)."""
+        out = []
+        while self._warnings:
+            out.append(self._warnings.popleft())
+        return out
 
     def _check_sample(self, s: P.Sample) -> None:
         if self._seen_rx_errors is not None:
@@ -318,6 +350,7 @@ class SerialBackend(Backend):
             resyncs=d.resyncs,
             ack_lag=self.ack_lag,
             board_slew=self.board_slew,
+            board_slew_refused=self.slew_refused,
             firmware_timeout=self.params.firmware_timeout,
             **self.counts,
         )

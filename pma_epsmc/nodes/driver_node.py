@@ -520,9 +520,12 @@ class DriverNode(LifecycleNode):
     # --- diagnostics --------------------------------------------------------------------
 
     def publish_diagnostics(self) -> None:
-        """Publish the driver's status on ``/diagnostics`` now."""
+        """Publish the driver's status on ``/diagnostics`` now; log the backend's warnings."""
         if not self.context.ok():
             return
+        backend = self._backend
+        for text in backend.warnings() if backend is not None else ():
+            self.get_logger().warning(text)
         now = self._now()
         with self._lock:
             sup = self.sup
