@@ -184,8 +184,11 @@ class ControllerNode(Node):
         self.intake = TrajectoryIntake(
             self.resolve_topic_name("reference_trajectory"), self.context.get_domain_id(),
             f"{self.get_name()}{INTAKE_SUFFIX}", self.get_namespace(), self._trajectory_bytes(),
+            on_restart=lambda: self.get_logger().error(
+                "the trajectory intake process exited: restarted (trajectories sent "
+                "meanwhile were lost)"
+            ),
         )
-        self._intake_restarts = 0
         self.create_subscription(Bool, "estop", self._on_estop, EVENT_QOS)
         self.create_subscription(JointState, "joint_command", self._on_joint_command, SAMPLE_SUB)
         if self.split is not None:
@@ -530,12 +533,6 @@ class ControllerNode(Node):
         data, too_large = self.intake.take()
         for _ in range(too_large):
             self._reject("bad trajectory: too large")
-        if self.intake.restarts != self._intake_restarts:
-            self._intake_restarts = self.intake.restarts
-            self.get_logger().error(
-                "the trajectory intake process exited: restarted (trajectories sent "
-                "meanwhile were lost)"
-            )
         if data is not None:
             self._on_trajectory(data)
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+import select
 import signal
 import struct
 import subprocess
@@ -37,7 +38,7 @@ HEADER = struct.Struct("<cI")
 TRAJECTORY, TOO_LARGE = b"T", b"R"
 #: The child's niceness: below the controller on the default class.
 NICE = 10
-#: Least time between two starts of the child [s] (it exited: restarted, not in a loop).
+#: Least time from the child's exit to its restart [s] (restarted, not in a loop).
 RESTART_PERIOD = 1.0
 #: Longest wait for the child to exit once its input is closed [s], before SIGKILL.
 EXIT_TIMEOUT = 2.0
@@ -49,22 +50,27 @@ class TrajectoryIntake:
     """
     The controller's side: spawn the child, send it the byte limit, take its records.
 
-    ``take()`` never blocks: it reads what the pipe holds and returns the
-    records complete so far, at most one trajectory (the rest wait for the
-    next call, so a flood costs one bounded read per call), any number of
-    rejections.  If the child exits, the next ``take()`` after
-    :data:`RESTART_PERIOD` starts a new one (``restarts`` counts them).
+    ``take()`` never blocks: it reads what the pipe holds (only when a poll
+    says it holds something: an empty pipe costs a sample one ``poll``, no
+    read) and returns the records complete so far, at most one trajectory
+    (the rest wait for the next call, so a flood costs one bounded read per
+    call), any number of rejections.  Once the child has exited (seen by a
+    ``take()``), the first ``take()`` :data:`RESTART_PERIOD` later starts a
+    new one; ``restarts`` counts them, and ``on_restart`` is called at each.
     """
 
     def __init__(self, topic: str, domain_id: int, node_name: str, namespace: str, limit: int,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_restart: Callable[[], None] = lambda: None) -> None:
         self.args = [topic, str(domain_id), node_name, namespace]
         self.limit = limit
         self.restarts = 0
         self._clock = clock
+        self._on_restart = on_restart
         self._proc: Optional[subprocess.Popen] = None
+        self._poll = select.poll()
         self._buf = bytearray()
-        self._started = -math.inf
+        self._exited = -math.inf
         self._spawn()
 
     def _spawn(self) -> None:
@@ -77,8 +83,9 @@ class TrajectoryIntake:
             [sys.executable, "-m", __name__, *self.args, str(self.limit)], env=env,
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
         )
-        self._started = self._clock()
         os.set_blocking(self._proc.stdout.fileno(), False)
+        self._poll = select.poll()
+        self._poll.register(self._proc.stdout.fileno(), select.POLLIN)
         self._buf.clear()
 
     def set_limit(self, limit: int) -> None:
@@ -93,17 +100,19 @@ class TrajectoryIntake:
     def take(self) -> tuple[Optional[bytes], int]:
         """Return ``(a trajectory's bytes or None, how many messages were too large)``."""
         if self._proc is None:
-            if self._clock() - self._started >= RESTART_PERIOD:
+            if self._clock() - self._exited >= RESTART_PERIOD:
                 self.restarts += 1
                 self._spawn()
+                self._on_restart()
             return None, 0
-        if self._complete() is None:
+        if self._complete() is None and self._poll.poll(0):  # data, or the child gone
             try:
                 chunk = os.read(self._proc.stdout.fileno(), READ_CHUNK)
             except BlockingIOError:
                 chunk = None
             if chunk == b"":
-                self._stop(0.0)  # the child exited: restarted after RESTART_PERIOD
+                self._stop(0.0)  # the child exited: restarted RESTART_PERIOD after now
+                self._exited = self._clock()
             elif chunk:
                 self._buf += chunk
         trajectory, too_large = None, 0
