@@ -1749,23 +1749,35 @@ def transition(which: int, what: str) -> Run:
 
 
 def driver_error(rig: DriverRig, since: float, words: str = "",
-                 timeout: float = 3.0) -> Optional[tuple[float, str]]:
-    """Wait for an ERROR status of the driver naming ``words`` after ``since`` (system clock)."""
-    found: list[tuple[float, str]] = []
+                 timeout: float = 3.0) -> Optional[tuple[float, float, str]]:
+    """
+    Wait for an ERROR status of the driver naming ``words`` published after ``since``.
+
+    Returns the first one's receipt and publication (the driver's own write,
+    the source timestamp), both on the system clock, and its message.
+    """
+    found: list[tuple[float, float, str]] = []
+    prefix = f"{rig.driver}: "
 
     def seen() -> bool:
-        found[:] = [(t, s.message) for t, s in rig.statuses(rig.driver)
-                    if t >= since and s.level == DiagnosticStatus.ERROR and words in s.message]
+        found[:] = [(t, sent, s.message) for t, sent, msg in rig.records("/diagnostics")
+                    if sent >= since for s in msg.status if s.name.startswith(prefix)
+                    and s.level == DiagnosticStatus.ERROR and words in s.message]
         return bool(found)
     return found[0] if wait_until(seen, timeout, 0.02) else None
 
 
-def emulator_fault(bound: float, words: str, from_last: bool = False) -> Run:
+def emulator_fault(bound: float, words: str, from_last: bool = False,
+                   board_late: bool = False) -> Run:
     """
     Start the emulator's --fault (SIGUSR1): vent in time, a latched fault naming ``words``.
 
     ``from_last``: the bound runs from the last frame the board got (a lost
     port: only the board's own timeout can vent), else from the fault.
+    ``board_late``: the bound spans the emulator's write of the fault's first
+    sample and its read of the VENT, and the lateness of those two wake-ups
+    it recorded with the vent is added (its loop's, not the host's: a real
+    board's periods run on a hardware timer).
     """
     def run(rig: DriverRig, trial: Trial) -> None:
         rig.dirty = True
@@ -1776,17 +1788,30 @@ def emulator_fault(bound: float, words: str, from_last: bool = False) -> Run:
             return
         t = next(e.t for e in rig.events() if e.event == "fault")
         time.sleep(bound + SETTLE)
-        trial.vent = Vent("valve", t, mono(), bound, "link fault", from_last)
+        events = rig.events()
+        at = vented_at(events, t)
+        late = next((e.late for e in events if at is not None and e.t >= at
+                     and e.event == "vent"), 0.0) if board_late else 0.0
+        if board_late:
+            trial.note(f"board late {late * 1e3:.3f} ms at the sample and the VENT")
+        trial.vent = Vent("valve", t, mono(), bound + late, "link fault", from_last)
         error = driver_error(rig, since, words)
         if error is None:
             trial.failures.append(f"no ERROR naming '{words}' from the driver")
         else:
-            trial.note(f"{error[1]} ({(error[0] - since) * 1e3:.0f} ms after the fault)")
+            trial.note(f"{error[2]} ({(error[0] - since) * 1e3:.0f} ms after the fault)")
     return run
 
 
 def emulator_killed(rig: DriverRig, trial: Trial) -> None:
-    """Kill the board (emulator SIGKILL): the driver must report a fault in time, not crash."""
+    """
+    Kill the board (emulator SIGKILL): the driver must report a fault in time, not crash.
+
+    Timed on the driver's clock, by the status's publication (its source
+    timestamp): what the driver did, not how late DDS delivered it to this
+    probe (a reliable sample the probe lost arrives only when a later status
+    shows the gap, a diagnostics period on); the receipt is noted beside it.
+    """
     rig.dirty = True
     t = wall()
     rig.emulator.kill()
@@ -1795,11 +1820,13 @@ def emulator_killed(rig: DriverRig, trial: Trial) -> None:
     if error is None:
         trial.failures.append("the driver reported no fault")
         return
+    received, published, message = error
     # Reported at once on the fault; a status waits at most one diagnostics period more.
-    late = error[0] - t - bound - DRIVER_DEFAULTS.diagnostics_period
-    trial.note(f"{error[1]} ({(error[0] - t) * 1e3:.0f} ms after the kill)")
+    late = published - t - bound - DRIVER_DEFAULTS.diagnostics_period
+    trial.note(f"{message} (published {(published - t) * 1e3:.0f} ms after the kill, "
+               f"received {(received - t) * 1e3:.0f} ms after it)")
     if late > 0:
-        trial.failures.append(f"fault reported {(error[0] - t) * 1e3:.0f} ms after the kill")
+        trial.failures.append(f"fault reported {(published - t) * 1e3:.0f} ms after the kill")
     time.sleep(SETTLE)
 
 
@@ -2068,7 +2095,10 @@ def _driver_kinds() -> list[Kind]:
     at_valve = PERIOD  # a frame is applied at the board's next period
     # A sensor rail (docs/serial-protocol.md): the emulator starts the fault at the board's
     # next sample, the host vents within one period of that sample reaching it, the board
-    # applies the VENT at its next period, and the link's latency each way adds to it.
+    # applies the VENT at its next period, and the link's latency each way adds to it; the
+    # emulator's lateness at the two wake-ups (the sample's write, the VENT's read) is added
+    # as it recorded it (``board_late``): a vent lands on a board period, so a bound of whole
+    # periods alone fails a vent at its last period by the loop's jitter.
     rail = at_valve + PERIOD + at_valve + PTY_ROUND_TRIP
     kinds = [
         k("driver.command_above_p_max", "driver", driver_commands(6.0e5, "commands_clamped"),
@@ -2133,9 +2163,9 @@ def _driver_kinds() -> list[Kind]:
         k("serial.late_replies", "serial", emulator_fault(SAMPLE_TIMEOUT + 2 * at_valve,
                                                           "no sample"),
           vents, "the board's replies held back", emulate=("--fault", "late")),
-        k("serial.sensor_rail_high", "serial", emulator_fault(rail, "rail"),
+        k("serial.sensor_rail_high", "serial", emulator_fault(rail, "rail", board_late=True),
           vents, "the sensor at its upper rail", emulate=("--fault", "rail_hi")),
-        k("serial.sensor_rail_low", "serial", emulator_fault(rail, "rail"),
+        k("serial.sensor_rail_low", "serial", emulator_fault(rail, "rail", board_late=True),
           vents, "the sensor at its lower rail (open wire)", emulate=("--fault", "rail_lo")),
         k("serial.pty_vanishes", "serial",
           emulator_fault(FIRMWARE_TIMEOUT + 2 * at_valve, "lost", True), vents,

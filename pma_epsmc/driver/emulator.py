@@ -65,6 +65,8 @@ VENT_CODE = DAC.code(ValveScale().v_lo)
 FAULTS = ("garbage", "crc", "late", "rail_lo", "rail_hi", "unplug")
 #: Record events after which the valve is vented whatever the DAC said before.
 VENTING_EVENTS = ("hello", "vent", "timeout", "stop")
+#: How a VENT read during a fault carries the emulator's lateness (see :class:`Emulator`).
+LATE_DETAIL = "board late {:.3f} ms"
 
 Log = Callable[[float, str, str], None]
 
@@ -292,6 +294,17 @@ class Emulator:
         first ARM, or at :meth:`trigger_fault`, whichever comes first) and
         for how long (``late``, ``garbage``, ``crc``; the others last).
 
+    A real board's periods run on a hardware timer; this one's are a loop
+    that a loaded machine wakes late.  It reads the host's frames, runs the
+    periods due and writes their samples once per wake-up, and records
+    frames at the wake-up's time, so a time measured from the fault to a
+    VENT it read holds the loop's lateness at two wake-ups: the one after
+    the fault's, which writes the first sample the fault can change (its
+    write done, less its period's due time), and the one that read the
+    VENT (its wake-up less the due time of its first period).  Each
+    ``vent`` of the record during a fault carries their sum, the
+    :attr:`lateness` then (:data:`LATE_DETAIL`, :attr:`Event.late`).
+
     """
 
     def __init__(
@@ -318,6 +331,10 @@ class Emulator:
         self.fault_duration = fault_duration
         self._fault_t: Optional[float] = None
         self._fault_now = False
+        #: Lateness of the first write after the fault's wake-up [s] (None: none yet).
+        self._first_late: Optional[float] = None
+        #: Lateness of the current wake-up [s].
+        self._wake_late = 0.0
         self._armed_since: Optional[float] = None
         self._held = b""
         self._rng = random.Random(seed)
@@ -326,6 +343,8 @@ class Emulator:
         self._log(time.monotonic(), "start", self.port)
 
     def _log(self, now: float, event: str, detail: str) -> None:
+        if self._fault_t is not None and event == "vent":
+            detail = LATE_DETAIL.format(self.lateness * 1e3)
         if self._record is not None:
             fw = self.firmware
             codes = " ".join(str(c) for c in fw.codes)
@@ -333,6 +352,11 @@ class Emulator:
             self._record.write(f"{now:.6f},{event},{codes},{ps},{detail}\n")
             if event != "dac":
                 self._record.flush()
+
+    @property
+    def lateness(self) -> float:
+        """The loop's lateness in a VENT read now during a fault [s] (see the class)."""
+        return (self._first_late or 0.0) + self._wake_late
 
     def stop(self) -> None:
         """Make :meth:`run` return after the current period."""
@@ -355,15 +379,19 @@ class Emulator:
             if parent is not None and ticks % 100 == 0 and os.getppid() != parent:
                 break
             now = time.monotonic()
+            first, due = deadline, 0
+            self._wake_late = max(0.0, now - first)
             out = self.firmware.receive(self._read(), now)
-            due = 0
             while deadline <= now and due < 100:
                 out += self.firmware.tick(deadline)
                 deadline += dt
                 due += 1
             if deadline <= now:  # too far behind: resynchronise instead of racing
                 deadline = now + dt
+            faulted = self._fault_t is not None
             self._write(self._inject(out, now))
+            if faulted and due and self._first_late is None:
+                self._first_late = time.monotonic() - first
             time.sleep(max(0.0, deadline - time.monotonic()))
         self.firmware.power_off(time.monotonic())
         self.close()
@@ -567,6 +595,14 @@ class Event(NamedTuple):
     detail: str
     codes: tuple[int, ...] = ()  # every valve's code (empty: ``code`` is the only one)
     pressures: tuple[float, ...] = ()  # every valve's pressure command [Pa]
+
+    @property
+    def late(self) -> float:
+        """The emulator's lateness a VENT read during a fault carries [s] (else 0)."""
+        head = LATE_DETAIL.partition("{")[0]
+        if not self.detail.startswith(head):
+            return 0.0
+        return float(self.detail[len(head):].split()[0]) * 1e-3
 
     @property
     def vented(self) -> bool:
