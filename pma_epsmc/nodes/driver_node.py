@@ -25,7 +25,9 @@ reopens a failed backend and restarts a stopped sampling thread); neither a
 lifecycle transition nor a new *configure* clears them.  The one exception is
 a backend that vented by itself (the serial board's own command timeout)
 before any command was driven since activation, after which the valve is
-re-armed (still vented).  The valve is armed and written only while the
+re-armed (still vented).  What the backend warns of (a serial board that
+refuses SLEW: only the driver's own rate limit then) is logged once, as a
+warning, with the next status.  The valve is armed and written only while the
 sampling thread (which runs the watchdog and the sensor checks) is alive.
 Every one of these decisions is the pure
 :class:`~pma_epsmc.driver.supervisor.DriverSupervisor`'s; this node holds the
