@@ -4,9 +4,10 @@ Issue 9, part 3, in one command: robust tuning, the robustness bench, the accept
 ``python benchmarks/bench_robustness.py --tune`` runs
 
 1. ``pma-epsmc tune --family --samples 8 --budget 200 --start config/gains_robust_start.yaml
-   --corners`` (every law over the same 11 rigs: 8 drawn from config/rig_family.yaml and
-   its 3 corners, with the same optimiser, budget, seed and cost, a trip of the oscillation
-   supervisor included, from the nominal gains with each law's robust variant switched on;
+   --corners --also-start config/gains_tuned.yaml`` (every law over the same 8 rigs drawn
+   from config/rig_family.yaml, its 3 corners held under ``corner_cap``, with the same
+   optimiser, budget, seed and cost, a trip of the oscillation supervisor included, from the
+   nominal gains with each law's robust variant switched on and from the gains shipped now;
    writes the shipped config/gains_tuned.yaml), timed;
 2. ``pma-epsmc bench --family --samples 50 --seed 0 --json PATH`` (50 other rigs, five
    references, box plots), timed;
@@ -114,7 +115,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     times = []
     if args.tune:
         wall, cpu = timed(["tune", "--family", "--samples", "8", "--budget", "200",
-                           "--start", "config/gains_robust_start.yaml", "--corners"])
+                           "--start", "config/gains_robust_start.yaml", "--corners",
+                           "--also-start", "config/gains_tuned.yaml"])
         times.append(("robust tune, budget 200, 5 laws, 8 rigs + 3 corners", wall, cpu,
                       15 * 60))
     wall, cpu = timed(["bench", "--family", "--samples", str(args.samples), "--seed",

@@ -133,6 +133,52 @@ def test_family_cost_tail_has_at_least_the_worst_rig(costs, level, tail):
     assert family_cost(costs, settings) == pytest.approx(np.mean(costs) + tail)
 
 
+@pytest.mark.parametrize("corners, excess", [
+    ([], 0.0),
+    ([0.005, 0.02], 0.0),  # below or at the cap: a corner adds nothing
+    ([0.05, 0.01, 1.02], 0.03 + 1.0),  # above it: its excess over the cap
+])
+def test_family_cost_holds_the_corners_under_the_cap(corners, excess):
+    costs = [1e-3, 2e-3, 3e-3, 4e-3]  # the drawn rigs: mean 2.5e-3, worst quarter 4e-3
+    settings = TuneSettings(tail_weight=1.0, tail_level=0.75, corner_cap=0.02)
+    assert family_cost(costs, settings, corners) == pytest.approx(2.5e-3 + 4e-3 + excess)
+
+
+@pytest.mark.parametrize("optimise", [
+    lambda f, lo, hi, x0, also: nelder_mead_bounded(
+        lambda z: f([z])[0], lo, hi, 20, np.random.default_rng(0), x0, also),
+    lambda f, lo, hi, x0, also: qmc_nelder_mead(f, lo, hi, 20, 0, x0, also),
+])
+def test_optimisers_evaluate_the_start_then_the_extra_starts_first(optimise):
+    seen = []
+
+    def fs(points):
+        seen.extend(points)
+        return [float(np.sum(z ** 2)) for z in points]
+
+    lo, hi = np.zeros(2), np.ones(2)
+    x0, also = np.array([0.5, 0.5]), [np.array([0.2, 0.9]), np.array([3.0, 0.1])]
+    _, _, history = optimise(fs, lo, hi, x0, also)
+    assert np.allclose(seen[:3], [x0, also[0], [1.0, 0.1]])  # clipped to the box
+    assert history[:3] == pytest.approx([0.5, 0.85, 1.01])
+
+
+def test_tuning_over_a_family_evaluates_the_extra_start_and_caps_the_corners():
+    settings = TuneSettings(budget=4, optimiser="scipy", corner_cap=0.02)
+    rigs = [RigParams(seed=1), RigParams(seed=2)]
+    corners = [RigParams(seed=3)]
+    start = REGISTRY["pid"].Gains()
+    other = dataclasses.replace(start, Kp=2.0 * start.Kp)
+
+    def mapper(_, tasks):  # a rig's cost: from its gains' Kp, 0.03 m more on the corner
+        return [g.Kp / start.Kp * 1e-3 + (0.03 if rig is corners[0] else 0.0)
+                for _, g, _, rig, _ in tasks]
+
+    _, _, history = tune_one("pid", start, load_model(), RigParams(), settings, rigs, mapper,
+                             corners=corners, also=[other])
+    assert history[:2] == pytest.approx([1e-3 + 1e-3 + 0.01 + 1e-3, 2e-3 + 2e-3 + 0.01 + 2e-3])
+
+
 def test_family_cost_without_tail_weight_is_the_mean():
     assert family_cost([1.0, 2.0, 6.0], TuneSettings(tail_weight=0.0)) == pytest.approx(3.0)
 

@@ -33,7 +33,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=8,
                         help="with --family: rigs drawn, the same for every law (default 8)")
     parser.add_argument("--corners", action="store_true",
-                        help="with --family: add the family's corners to the drawn rigs")
+                        help="with --family: also hold the family's corners under "
+                             "corner_cap (a constraint beside the drawn rigs' cost)")
+    parser.add_argument("--also-start", nargs="+", default=[], metavar="FILE",
+                        help="gains files whose gains of each law the design also evaluates, "
+                             "first after --start's (multi-start: e.g. the shipped gains)")
     parser.add_argument("--optimiser", choices=OPTIMISERS, default=None,
                         help="default: scipy with --family, else nelder-mead")
     parser.add_argument("--jobs", type=int, default=default_jobs(),
@@ -63,13 +67,13 @@ def run(args: argparse.Namespace) -> int:
               load_family(shipped.resolve(args.family, shipped.FAMILY_FILE),
                           rig_params if args.plant else None))
     rigs = family.draw(args.samples, settings.noise_seed) if family else None
-    if rigs is not None and args.corners:
-        rigs += family.corner_rigs(settings.noise_seed)
+    corners = family.corner_rigs(settings.noise_seed) if family and args.corners else []
     on = ("" if rigs is None else
-          f" on {len(rigs)} rigs ({args.samples} drawn"
-          + (f" + {len(family.corners)} corners)" if args.corners else ")"))
+          f" on {len(rigs) + len(corners)} rigs ({args.samples} drawn"
+          + (f" + {len(corners)} corners under the cap)" if corners else ")"))
     start = (shipped.load_gains(args.start) if args.start
              else {n: cls.Gains() for n, cls in REGISTRY.items()})
+    also = [shipped.load_gains(path) for path in args.also_start]
     names = args.only or list(REGISTRY)
     result = dict(start)
     kept: dict[str, str] = {}  # the cost lines of the laws not tuned now, from their file
@@ -80,14 +84,16 @@ def run(args: argparse.Namespace) -> int:
         pass
     lines: dict[str, str] = {}
     runs = (f"runs of {settings.duration:g} s" if rigs is None else
-            f"evaluations, each two runs on {len(rigs)} rigs")
+            f"evaluations, each two runs on {len(rigs) + len(corners)} rigs")
     with worker_pool(args.jobs if rigs else 1) as mapper:
         for name in names:
             t0 = time.perf_counter()
             print(f"tuning {name}: {settings.budget} {runs} ...",
                   file=sys.stderr, flush=True)
             gains, value, history = tune_one(name, start[name], model, rig_params, settings,
-                                             rigs, mapper, progress=rigs is not None)
+                                             rigs, mapper, progress=rigs is not None,
+                                             corners=corners,
+                                             also=[g[name] for g in also if name in g])
             result[name] = gains
             first = history[0]
             line = (f"{name}: cost {first * 1e3:.4f} -> {value * 1e3:.4f} mm-equivalent "
@@ -108,9 +114,12 @@ def run(args: argparse.Namespace) -> int:
         f"with seed {settings.noise_seed} from family {family.name} "
         f"({args.family or shipped.FAMILY_FILE}), with --corners also its corners (the "
         f"rigs of each law: on its line); "
-        f"optimiser {settings.optimiser}, seed {settings.seed}, span x/{settings.span:g}\n"
+        f"optimiser {settings.optimiser}, seed {settings.seed}, span x/{settings.span:g}, "
+        f"start {args.start or 'the documented defaults'}"
+        + "".join(f", also {path}" for path in args.also_start) + "\n"
         f"cost over the rigs = mean + {settings.tail_weight:g} x CVaR at "
-        f"{settings.tail_level:g} of the rig costs; the cost of one rig:\n"
+        f"{settings.tail_level:g} of the drawn rigs' costs + each corner's cost beyond "
+        f"{settings.corner_cap * 1e3:g} mm-equivalent; the cost of one rig:\n"
     ) + (
         f"cost = InteERROR + {settings.w_max:g} MaxERROR + {settings.w_chatter:g} m x "
         f"(chattering index - 1), steady window, {settings.push_force:g} N push from "

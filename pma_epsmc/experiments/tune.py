@@ -29,7 +29,20 @@ Robust tuning (``pma-epsmc tune --family``): the same two runs on each of N
 rigs drawn from a family (:mod:`pma_epsmc.experiments.family`, with the seed
 ``noise_seed``), the same N rigs for every law; the cost of a gain vector is
 ``mean + tail_weight CVaR`` of its N rig costs, CVaR being the mean of the
-worst ``1 - tail_level`` of them (at least the worst one).  The optimiser
+worst ``1 - tail_level`` of them (at least the worst one).  The family's
+corners (``--corners``), if given, are a constraint, not part of that tail:
+each adds ``max(0, corner cost - corner_cap)``, so a corner may cost more than
+a typical rig (it is an extreme one) but a law that loses it or trips on it
+(1 m each) pays in full, while the drawn rigs alone set the typical cost.
+``corner_cap`` is 20 mm-equivalent: above what a controlled corner costs the
+laws (up to 17 mm-equivalent with the gains shipped before, nearly all of it
+the release overshoot on the soft, underdamped corner), fifty times below one
+trip or loss; a cap of a few mm would bind on that overshoot of the weaker
+laws and make their corners, not their typical rigs, their cost.
+Multi-start: the design also evaluates given extra start points (``pma-epsmc
+tune --also-start FILE``: e.g. the gains shipped now, the previous tune's
+result), each law's own, clipped to its search box, so a retune never ends
+worse than those gains under its own cost.  The optimiser
 there is ``scipy``: a scrambled Latin hypercube from ``scipy.stats.qmc``, then
 ``scipy.optimize.minimize``'s bounded Nelder-Mead from the best point, the
 same split of the budget as the hand-written ``nelder-mead`` (kept for the
@@ -106,6 +119,11 @@ class TuneSettings:
     tail_level: float = param(
         0.75, 0.0, 0.99, "over a family: the tail is the worst 1 - tail_level of the rigs"
     )
+    corner_cap: float = param(
+        0.02, 0.0, 1.0,
+        "over a family: a corner rig adds its cost beyond this (a lost or tripped run costs "
+        "1 m)", "m",
+    )
 
     def __post_init__(self) -> None:
         validate(self)
@@ -129,18 +147,22 @@ def cost(
     return (value if math.isfinite(value) else 1.0) + settings.w_trip * tripped
 
 
-def family_cost(costs: Sequence[float], settings: TuneSettings) -> float:
+def family_cost(
+    costs: Sequence[float], settings: TuneSettings, corners: Sequence[float] = (),
+) -> float:
     """
-    Cost over a family's rigs: ``mean + tail_weight CVaR`` of the rigs' costs.
+    Cost over a family's rigs: ``mean + tail_weight CVaR`` of the drawn rigs' costs.
 
     CVaR at ``tail_level`` is the mean of the worst ``ceil((1 - tail_level) n)``
-    of the ``n`` costs (at least the worst one).
+    of the ``n`` costs (at least the worst one).  Each of the ``corners``'
+    costs adds its excess over ``corner_cap`` (a constraint, not the tail).
     """
     if not costs:
         raise ValueError("a family cost needs at least one rig")
     worst = sorted(costs, reverse=True)
     k = max(1, math.ceil((1.0 - settings.tail_level) * len(worst) - 1e-9))
-    return float(np.mean(worst)) + settings.tail_weight * float(np.mean(worst[:k]))
+    excess = sum(max(0.0, c - settings.corner_cap) for c in corners)
+    return float(np.mean(worst)) + settings.tail_weight * float(np.mean(worst[:k])) + excess
 
 
 def rig_cost(task: tuple[str, Any, PmaModel, RigParams, TuneSettings]) -> float:
@@ -164,11 +186,13 @@ def nelder_mead_bounded(
     budget: int,
     rng: np.random.Generator,
     x0: Optional[np.ndarray] = None,
+    also: Sequence[np.ndarray] = (),
 ) -> tuple[np.ndarray, float, list[float]]:
     """
     Minimise ``f`` in the box ``[lo, hi]`` with at most ``budget`` evaluations.
 
-    A quarter of the budget goes to a Latin-hypercube design (plus ``x0``);
+    A quarter of the budget goes to a Latin-hypercube design (after ``x0``
+    and the ``also`` points, evaluated first in that order);
     Nelder-Mead then starts from the best point, every trial clipped to the
     box.  Returns the best point, its value and every value in order.
     """
@@ -186,9 +210,7 @@ def nelder_mead_bounded(
         return value
 
     n_design = max(min(budget, dim + 1), budget // 4)
-    points = []
-    if x0 is not None:
-        points.append(np.clip(x0, lo, hi))
+    points = [np.clip(x, lo, hi) for x in ([] if x0 is None else [x0]) + list(also)]
     strata = (rng.permuted(np.tile(np.arange(n_design), (dim, 1)), axis=1).T
               + rng.random((n_design, dim))) / n_design
     points.extend(lo + strata[i] * (hi - lo) for i in range(n_design - len(points)))
@@ -229,15 +251,17 @@ def qmc_nelder_mead(
     budget: int,
     seed: int,
     x0: Optional[np.ndarray] = None,
+    also: Sequence[np.ndarray] = (),
 ) -> tuple[np.ndarray, float, list[float]]:
     """
     Minimise in the box ``[lo, hi]`` with exactly ``budget`` evaluations, by scipy.
 
     ``fs`` evaluates a batch of points (the design is one batch).  A quarter
     of the budget goes to a scrambled Latin hypercube (``scipy.stats.qmc``,
-    plus ``x0``); ``scipy.optimize.minimize`` (Nelder-Mead with bounds) then
-    starts from the best point, its first simplex 15 % of the box wide, and is
-    stopped when the budget is spent (or restarted from the best point if it
+    after ``x0`` and the ``also`` points, evaluated first in that order);
+    ``scipy.optimize.minimize`` (Nelder-Mead with bounds) then starts from
+    the best point, its first simplex 15 % of the box wide, and is stopped
+    when the budget is spent (or restarted from the best point if it
     converges earlier).  Returns the best point, its value and every value.
     """
     from scipy.optimize import minimize
@@ -265,7 +289,7 @@ def qmc_nelder_mead(
         return record([x])[0]
 
     n_design = max(min(budget, dim + 1), budget // 4)
-    points = [] if x0 is None else [x0]
+    points = ([] if x0 is None else [x0]) + list(also)
     design = qmc.LatinHypercube(d=dim, seed=np.random.default_rng(seed))
     points.extend(qmc.scale(design.random(n_design - len(points)), lo, hi))
     record(points)
@@ -291,14 +315,19 @@ def tune_one(
     rigs: Optional[Sequence[RigParams]] = None,
     mapper: Mapper = map,
     progress: bool = False,
+    corners: Sequence[RigParams] = (),
+    also: Sequence[Any] = (),
 ) -> tuple[Any, float, list[float]]:
     """
     Tune law ``name`` from gains ``start``; return the best gains, cost and history.
 
     Without ``rigs``: on ``rig_params`` with the noise seed of ``settings``
     (the nominal tuning).  With ``rigs`` (a family's draws): the family cost
-    over them.  ``mapper`` runs the rigs' closed loops (e.g. a process pool's);
-    ``progress`` prints the evaluations done on stderr.
+    over them, ``corners`` (its corner rigs) held under ``corner_cap``.
+    ``also``: more gains of this law evaluated first after ``start`` (their
+    searched gains, clipped to the box).  ``mapper`` runs the rigs' closed
+    loops (e.g. a process pool's); ``progress`` prints the evaluations done on
+    stderr.
     """
     fields = REGISTRY[name].searched(start)
     first = [float(getattr(start, k)) for k in fields]
@@ -308,7 +337,11 @@ def tune_one(
     half = math.log(settings.span)
     lo, hi = centre - half, centre + half
     family = rigs is not None
-    runs = list(rigs) if family else [dataclasses.replace(rig_params, seed=settings.noise_seed)]
+    if corners and not family:
+        raise ValueError("corner rigs belong to a family: give the drawn rigs too")
+    drawn = list(rigs) if family else [dataclasses.replace(rig_params, seed=settings.noise_seed)]
+    runs = drawn + list(corners)
+    extra = [np.log([float(getattr(g, k)) for k in fields]) for g in also]
     t0 = time.perf_counter()
     done = [0, math.inf]
 
@@ -332,7 +365,8 @@ def tune_one(
         values = []
         for g in candidates:
             each = [1.0] * len(runs) if g is None else [next(costs) for _ in runs]
-            values.append(family_cost(each, settings) if family else each[0])
+            values.append(family_cost(each[:len(drawn)], settings, each[len(drawn):])
+                          if family else each[0])
             done[0], done[1] = done[0] + 1, min(done[1], values[-1])
             if progress and (done[0] % max(1, settings.budget // 10) == 0
                              or done[0] == settings.budget):
@@ -343,9 +377,9 @@ def tune_one(
 
     if settings.optimiser == "scipy":
         z, value, history = qmc_nelder_mead(objectives, lo, hi, settings.budget,
-                                            settings.seed, centre)
+                                            settings.seed, centre, extra)
     else:
         rng = np.random.default_rng(settings.seed)
         z, value, history = nelder_mead_bounded(lambda x: objectives([x])[0], lo, hi,
-                                                settings.budget, rng, centre)
+                                                settings.budget, rng, centre, extra)
     return gains_at(z), value, history
