@@ -60,6 +60,20 @@ def steady_clock() -> Clock:
     return Clock(clock_type=STEADY)
 
 
+def now_ns(clock: Clock) -> int:
+    """
+    Return ``clock.now().nanoseconds``, the same reading without building a ``Time``.
+
+    For the per-sample paths: rclpy's ``Clock.now()`` builds and validates a
+    ``Time``, several times the cost of the reading itself (about 1 against
+    5 us on the 2-core VM under load).  Reads rclpy's handle of the clock as
+    ``Clock.now()`` does, under its lock.
+    """
+    handle = clock.handle
+    with handle:
+        return handle.get_now().nanoseconds
+
+
 #: ``builtin_interfaces`` Time or Duration (both are ``sec`` + ``nanosec``).
 Stamp = TypeVar("Stamp", Time, Duration)
 

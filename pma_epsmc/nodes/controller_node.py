@@ -65,6 +65,7 @@ from pma_epsmc.nodes import common
 from pma_epsmc.nodes.common import (
     diagnostics,
     EVENT_QOS,
+    now_ns,
     PAIR_COMMANDS,
     SAMPLE_PUB,
     SAMPLE_SUB,
@@ -319,7 +320,7 @@ class ControllerNode(Node):
 
     def _on_sample(self, msg: JointState) -> None:
         """One control period: check, run the law, shape and publish the command."""
-        t0 = self.steady.now().nanoseconds
+        t0 = now_ns(self.steady)
         y, v_meas, reason = self._position(msg)
         stamp = to_sec(msg.header.stamp)
         if not reason:
@@ -329,7 +330,7 @@ class ControllerNode(Node):
                 self._publish_answers()
                 self._reject("duplicate sample")
                 return
-            now_ros = self.get_clock().now().nanoseconds * 1e-9
+            now_ros = now_ns(self.get_clock()) * 1e-9
             reason = (check_stamp(self.safety, stamp, now_ros, self._t_last)
                       or check_sample(self.safety, y))
         if reason:
@@ -375,10 +376,10 @@ class ControllerNode(Node):
         self._publish_answers()
         self.samples += 1
         self._rate_count += 1
-        t1 = self.steady.now().nanoseconds
+        t1 = now_ns(self.steady)
         self.compute_us.add((t1 - t0) * 1e-3)
         self.stamp_to_publish_us.add(
-            (self.get_clock().now().nanoseconds * 1e-9 - stamp) * 1e6
+            (now_ns(self.get_clock()) * 1e-9 - stamp) * 1e6
         )
         if ref is not None and self.samples % self.cfg.state_decimation == 0:
             self._publish_state(msg, ref, u)

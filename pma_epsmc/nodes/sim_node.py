@@ -49,6 +49,7 @@ from pma_epsmc.nodes import common
 from pma_epsmc.nodes.common import (
     EVENT_QOS,
     from_sec,
+    now_ns,
     PAIR_COMMANDS,
     SAMPLE_PUB,
     SAMPLE_SUB,
@@ -143,11 +144,11 @@ class SimNode(Node):
         self.get_logger().info(f"{described}, {mode}")
 
     def _now_steady(self) -> float:
-        return self.steady.now().nanoseconds * 1e-9
+        return now_ns(self.steady) * 1e-9
 
     def _clock_offset(self) -> int:
         """Return the node's clock minus the steady clock, now [ns]."""
-        return self.get_clock().now().nanoseconds - self.steady.now().nanoseconds
+        return now_ns(self.get_clock()) - now_ns(self.steady)
 
     def _state_stamp(self) -> Time:
         """
@@ -158,8 +159,8 @@ class SimNode(Node):
         clock was set): a late tick does not move its sample's stamp.
         """
         state_ns = round(self.schedule.state_time * 1e9)
-        now_ns = self.get_clock().now().nanoseconds
-        lag_ns = now_ns - (self._clock_offset_ns + state_ns)
+        now = now_ns(self.get_clock())
+        lag_ns = now - (self._clock_offset_ns + state_ns)
         if not 0 <= lag_ns <= (self.schedule.max_catch_up + 1) * self.dt * 1e9:
             self._clock_offset_ns = self._clock_offset()
         ns = max(self._clock_offset_ns + state_ns, 0)
@@ -239,7 +240,7 @@ class SimNode(Node):
         """Count an applied command; real time: its latency; lockstep, ``answered``: step."""
         self.commands += 1
         if not self.cfg.lockstep:
-            lat = self.get_clock().now().nanoseconds * 1e-9 - to_sec(msg.header.stamp)
+            lat = now_ns(self.get_clock()) * 1e-9 - to_sec(msg.header.stamp)
             self.latency_us.add(lat * 1e6)
             return
         if answered:
