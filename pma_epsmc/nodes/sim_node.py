@@ -108,6 +108,8 @@ class SimNode(Node):
         self.steps = 0
 
         self._sample = JointState(name=[self.cfg.joint_name])
+        #: Real time: the samples' stamp, rewritten in place each period (cheaper than a new Time).
+        self._stamp = Time()
         self._truth = JointState(
             name=list(TRUE_FIELDS if self.pair is None else PAIR_TRUE_FIELDS))
         self.pub_sample = self.create_publisher(JointState, "joint_state", SAMPLE_PUB)
@@ -154,9 +156,10 @@ class SimNode(Node):
         """
         Real time: the node-clock time of the rig's state, ``t0 + k dt`` on the steady clock.
 
-        The offset of the two clocks is taken at start and again only when the
-        stamp would leave ``[now - (max_catch_up + 1) dt, now]`` (the node's
-        clock was set): a late tick does not move its sample's stamp.
+        Written into :attr:`_stamp` (in place) and returned. The offset of the
+        two clocks is taken at start and again only when the stamp would leave
+        ``[now - (max_catch_up + 1) dt, now]`` (the node's clock was set): a
+        late tick does not move its sample's stamp.
         """
         state_ns = round(self.schedule.state_time * 1e9)
         now = now_ns(self.get_clock())
@@ -164,7 +167,9 @@ class SimNode(Node):
         if not 0 <= lag_ns <= (self.schedule.max_catch_up + 1) * self.dt * 1e9:
             self._clock_offset_ns = self._clock_offset()
         ns = max(self._clock_offset_ns + state_ns, 0)
-        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        stamp = self._stamp
+        stamp.sec, stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        return stamp
 
     def _apply_disturbance(self) -> None:
         if self.pair is not None:  # external_force and hold are the single muscle's
