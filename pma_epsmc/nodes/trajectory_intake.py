@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+import select
 import signal
 import struct
 import subprocess
@@ -79,6 +80,10 @@ class TrajectoryIntake:
         )
         self._started = self._clock()
         os.set_blocking(self._proc.stdout.fileno(), False)
+        #: Whether the pipe holds anything (or the child hung up), asked before each read:
+        #: cheaper than a read of an empty pipe, which raises.
+        self._ready = select.poll()
+        self._ready.register(self._proc.stdout.fileno(), select.POLLIN)
         self._buf.clear()
 
     def set_limit(self, limit: int) -> None:
@@ -97,7 +102,7 @@ class TrajectoryIntake:
                 self.restarts += 1
                 self._spawn()
             return None, 0
-        if self._complete() is None:
+        if self._complete() is None and self._ready.poll(0):
             try:
                 chunk = os.read(self._proc.stdout.fileno(), READ_CHUNK)
             except BlockingIOError:
