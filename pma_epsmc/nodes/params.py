@@ -183,8 +183,13 @@ class Params:
         ``{key: new object}`` of the groups changed since the last call (may be empty).
 
         Call it at the top of a sample callback, so that a change takes
-        effect between two samples, never in the middle of one.
+        effect between two samples, never in the middle of one.  Nothing pending
+        (the common case) is answered without the lock: a batch being accepted
+        meanwhile is taken whole by the next call, as it would be had it taken
+        the lock first.
         """
+        if not self._pending:
+            return {}
         with self._lock:
             changed = {p: self._groups[p] for p in self._pending}
             self._pending.clear()
