@@ -313,3 +313,24 @@ def test_the_sample_a_law_starts_on_is_answered_not_skipped(name):
     fresh = build(name)
     fresh.update(0.0, 0.01, RefSample(0.01))  # the first update resets on its sample
     assert law.skipped == fresh.skipped == 0
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_a_skipped_sample_keeps_the_command_the_valve_got(name):
+    law = make(name, None, FAST, MODEL)
+    law.reset(0.0, 0.0, law.loop.p_min)
+    u = law.update(DT, 0.0, RefSample(0.01))
+    law.applied(u - 1000.0)  # shaped after the law (rate limit, interaction limits)
+    assert law.update(2 * DT, math.nan, RefSample(0.01)) == u - 1000.0
+
+
+def test_pid_integral_tracks_the_applied_command_not_its_own():
+    """Back-calculation on what the valve got: a held command winds the integral down."""
+    told, untold = build("pid", loop=FAST), build("pid", loop=FAST)
+    for law in (told, untold):
+        law.reset(0.0, 0.0, law.loop.p_min)
+    for k in range(1, 200):
+        for law in (told, untold):
+            law.update(k * DT, 0.0, RefSample(0.01))
+        told.applied(told.loop.p_min)  # the limits hold the valve vented
+    assert told.u_unsat < untold.u_unsat - 1e3

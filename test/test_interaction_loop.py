@@ -19,6 +19,7 @@ from pma_epsmc.control.reference import RefSample
 from pma_epsmc.control.safety import SafetyConfig, Supervisor
 from pma_epsmc.control.transmission import Transmission
 from pma_epsmc.experiments.closedloop import run, Supervised
+from pma_epsmc.experiments.metrics import overshoot, swings
 from pma_epsmc.params.shipped import load_gains, load_model, NOMINAL_GAINS_FILE
 from pma_epsmc.sim.rig import RigParams, SimRig
 
@@ -37,13 +38,15 @@ DURATION = 6.0
 REACTION = 0.02  # s: the acceptance bound (measured: the sample of the excess itself)
 #: Settled after the release (comply) or the reset (vent): 1.5 s, measured 0.5 s.
 SETTLE = 1.5
+#: Settled means within this of the hold [m] (bench_interaction.py's band too).
+BAND = 2e-4
 
 
 class Run:
     """The hold with the push: trace, and per period the law's torque and the motion."""
 
-    def __init__(self, cfg=None):
-        law = make("epsmc", GAINS["epsmc"], LOOP, MODEL)
+    def __init__(self, cfg=None, gains=GAINS["epsmc"]):
+        law = make("epsmc", gains, LOOP, MODEL)
         self.limits = limits = None if cfg is None else InteractionLimiter(
             cfg, MODEL, JOINT, LOOP.p_min, LOOP.p_max, LOOP.nominal_dt)
         self.loop = Supervised(law, Supervisor(SafetyConfig(), LOOP.p_min, LOOP.p_max), limits)
@@ -119,6 +122,22 @@ def test_after_the_release_the_hold_returns_without_oscillation(pushed):
     reaction, r = pushed
     assert r.loop.trips == []  # the oscillation supervisor saw none
     after = r.trace.window((T_RELEASE if reaction == "comply" else T_RESET) + SETTLE)
-    assert np.abs(after.x - HOLD).max() < 2e-4
+    assert np.abs(after.x - HOLD).max() < BAND
     assert np.ptp(after.u) < 0.02 * (LOOP.p_max - LOOP.p_min)
     assert r.limits.active == () and not r.limits.latched
+
+
+def test_the_shipped_law_winds_nothing_up_while_the_limit_holds_the_joint():
+    """
+    The shipped extended law (its observer on) told what the valve got: no rebound.
+
+    While the limit complies the law's command is not what the muscle gets; an
+    observer fed the law's own command took the held push for a disturbance and
+    came back 9.6 mm past the hold.
+    """
+    r = Run(InteractionConfig(tau_max=TAU_MAX, reaction="comply"), gains=load_gains()["epsmc"])
+    assert r.limits.counts["torque"] >= 1
+    back = r.trace.window(T_RELEASE).x - HOLD
+    assert overshoot(back) < BAND
+    assert swings(back, BAND) < 2
+    assert r.loop.trips == []

@@ -94,13 +94,17 @@ class Supervised:
         if sup.oscillations != count:
             self.trips.append(t)
         u_law = law.update(t, y, ref) if sup.mode(t) == SafetyMode.RUNNING else None
-        if u_law is None or limits is None:
-            return sup.command(t, u_law, y)
-        out = limits.step(t, u_law, sup.applied, y, law.v_hat)
-        sup.command(t, out.u, y)
-        u = sup.limiter.clamp(out.lo, out.hi)
-        if limits.latched:
-            sup.enable(False)  # vented: the law waits for a reset and an enable
+        if u_law is None:
+            return sup.command(t, None, y)
+        if limits is None:
+            u = sup.command(t, u_law, y)
+        else:
+            out = limits.step(t, u_law, sup.applied, y, law.v_hat)
+            sup.command(t, out.u, y)
+            u = sup.limiter.clamp(out.lo, out.hi)
+            if limits.latched:
+                sup.enable(False)  # vented: the law waits for a reset and an enable
+        law.applied(u)
         return u
 
     @property

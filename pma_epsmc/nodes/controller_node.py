@@ -377,6 +377,8 @@ class ControllerNode(Node):
         for answer in self._answers:
             answer.header.stamp = msg.header.stamp
         self._publish_answers()
+        if u_law is not None:
+            ctrl.applied(u)  # the law's next period starts from what the valve got
         self.samples += 1
         self._rate_count += 1
         t1 = now_ns(self.steady)

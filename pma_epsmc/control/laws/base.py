@@ -179,6 +179,20 @@ class Controller(ABC, Generic[G]):
         self.u = self.u_unsat = lo if self._match is None else self._match
         self.saturated = False
 
+    def applied(self, u: float) -> None:
+        """
+        Take the command the valve got this period [Pa], after the node's shaping.
+
+        The supervisor (soft limits, rate limit) and the interaction limits may
+        change the law's command; the next period then starts from what was
+        applied (:attr:`u`): the input of EPSMC's disturbance observer and the
+        back-calculation of PID's and fuzzy's integral see what the muscle got
+        (control_toolbox's tracking anti-windup: the actuator's real output fed
+        back), so a joint that a patient holds against the torque limit winds
+        no estimate up.  The paper's law does not read it.
+        """
+        self.u = u
+
     @property
     def started(self) -> bool:
         """Whether :meth:`reset` has been called."""
