@@ -355,7 +355,7 @@ class Emulator:
 
     @property
     def lateness(self) -> float:
-        """The loop's lateness in a VENT read now during a fault [s] (see the class)."""
+        """Return the loop's lateness in a VENT read now during a fault [s] (see the class)."""
         return (self._first_late or 0.0) + self._wake_late
 
     def stop(self) -> None:
@@ -598,7 +598,7 @@ class Event(NamedTuple):
 
     @property
     def late(self) -> float:
-        """The emulator's lateness a VENT read during a fault carries [s] (else 0)."""
+        """Return the emulator's lateness a VENT read during a fault carries [s] (else 0)."""
         head = LATE_DETAIL.partition("{")[0]
         if not self.detail.startswith(head):
             return 0.0
