@@ -49,6 +49,7 @@ from pma_epsmc.nodes import common
 from pma_epsmc.nodes.common import (
     EVENT_QOS,
     from_sec,
+    now_ns,
     PAIR_COMMANDS,
     SAMPLE_PUB,
     SAMPLE_SUB,
@@ -107,6 +108,8 @@ class SimNode(Node):
         self.steps = 0
 
         self._sample = JointState(name=[self.cfg.joint_name])
+        #: Real time: the samples' stamp, rewritten in place each period (cheaper than a new Time).
+        self._stamp = Time()
         self._truth = JointState(
             name=list(TRUE_FIELDS if self.pair is None else PAIR_TRUE_FIELDS))
         self.pub_sample = self.create_publisher(JointState, "joint_state", SAMPLE_PUB)
@@ -143,27 +146,30 @@ class SimNode(Node):
         self.get_logger().info(f"{described}, {mode}")
 
     def _now_steady(self) -> float:
-        return self.steady.now().nanoseconds * 1e-9
+        return now_ns(self.steady) * 1e-9
 
     def _clock_offset(self) -> int:
         """Return the node's clock minus the steady clock, now [ns]."""
-        return self.get_clock().now().nanoseconds - self.steady.now().nanoseconds
+        return now_ns(self.get_clock()) - now_ns(self.steady)
 
     def _state_stamp(self) -> Time:
         """
         Real time: the node-clock time of the rig's state, ``t0 + k dt`` on the steady clock.
 
-        The offset of the two clocks is taken at start and again only when the
-        stamp would leave ``[now - (max_catch_up + 1) dt, now]`` (the node's
-        clock was set): a late tick does not move its sample's stamp.
+        Written into :attr:`_stamp` (in place) and returned. The offset of the
+        two clocks is taken at start and again only when the stamp would leave
+        ``[now - (max_catch_up + 1) dt, now]`` (the node's clock was set): a
+        late tick does not move its sample's stamp.
         """
         state_ns = round(self.schedule.state_time * 1e9)
-        now_ns = self.get_clock().now().nanoseconds
-        lag_ns = now_ns - (self._clock_offset_ns + state_ns)
+        now = now_ns(self.get_clock())
+        lag_ns = now - (self._clock_offset_ns + state_ns)
         if not 0 <= lag_ns <= (self.schedule.max_catch_up + 1) * self.dt * 1e9:
             self._clock_offset_ns = self._clock_offset()
         ns = max(self._clock_offset_ns + state_ns, 0)
-        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        stamp = self._stamp
+        stamp.sec, stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        return stamp
 
     def _apply_disturbance(self) -> None:
         if self.pair is not None:  # external_force and hold are the single muscle's
@@ -239,7 +245,7 @@ class SimNode(Node):
         """Count an applied command; real time: its latency; lockstep, ``answered``: step."""
         self.commands += 1
         if not self.cfg.lockstep:
-            lat = self.get_clock().now().nanoseconds * 1e-9 - to_sec(msg.header.stamp)
+            lat = now_ns(self.get_clock()) * 1e-9 - to_sec(msg.header.stamp)
             self.latency_us.add(lat * 1e6)
             return
         if answered:
