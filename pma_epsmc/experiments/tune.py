@@ -35,8 +35,9 @@ each adds ``max(0, corner cost - corner_cap)``, so a corner may cost more than
 a typical rig (it is an extreme one) but a law that loses it or trips on it
 (1 m each) pays in full, while the drawn rigs alone set the typical cost.
 ``corner_cap`` is 20 mm-equivalent: above what a controlled corner costs the
-laws (up to 17 mm-equivalent with the gains shipped before, nearly all of it
-the release overshoot on the soft, underdamped corner), fifty times below one
+laws (up to 17 mm-equivalent with the shipped gains and a first fair retune's,
+nearly all of it the release overshoot on the soft, underdamped corner: BENCHMARKS.md
+section 14), fifty times below one
 trip or loss; a cap of a few mm would bind on that overshoot of the weaker
 laws and make their corners, not their typical rigs, their cost.
 Multi-start: the design also evaluates given extra start points (``pma-epsmc
