@@ -180,10 +180,10 @@ class Loop:
 
     def close(self):
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(5.0)  # no callback runs on a node being destroyed
         for node in (self.controller, self.reference, self.probe):
             node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
-        self.thread.join(5.0)
         for proc in (self.driver, self.emulator):
             stop_process(proc, 10.0)
         self.driver_log.close()

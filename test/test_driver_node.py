@@ -124,10 +124,10 @@ class Rig:
 
     def close(self):
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(5.0)  # no callback runs on a node being destroyed
         self.driver.destroy_node()
         self.probe.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
-        self.thread.join(5.0)
         self.proc.terminate()
         self.proc.wait(5.0)
 

@@ -107,9 +107,9 @@ class PairLoop:
 
     def close(self):
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(5.0)  # no callback runs on a node being destroyed
         self.probe.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
-        self.thread.join(5.0)
         for proc in (self.driver, self.emulator):
             stop_process(proc, 10.0)
         self.log.close()

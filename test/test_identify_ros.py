@@ -41,9 +41,9 @@ def sim(monkeypatch, request):
     thread.start()
     yield namespace, ctx
     executor.shutdown(timeout_sec=2.0)
+    thread.join(5.0)  # no callback runs on a node being destroyed
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
-    thread.join(5.0)
 
 
 def test_identify_through_ros_matches_the_simulated_rig(sim):

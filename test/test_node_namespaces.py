@@ -32,8 +32,10 @@ def joints():
         graph.start(ControllerNode, namespace=ns, diagnostics_period=0.05,
                     **{"loop.nominal_dt": DT, "safety.sensor_timeout": 0.5})
         pub = graph.publisher(JointTrajectoryPoint, f"{ns}/reference")
-        graph.wait_matched(pub, f"{ns}/reference")
-        pub.publish(JointTrajectoryPoint(positions=[x]))
+        # streamed: one set-point on the best-effort, keep-last-1 topic can be lost while the
+        # controller's side of the match is still being made (the probe sees it first)
+        graph.probe.create_timer(
+            0.02, lambda pub=pub, x=x: pub.publish(JointTrajectoryPoint(positions=[x])))
     yield graph
     graph.close()
 
