@@ -235,3 +235,16 @@ def test_a_long_silence_counts_as_one_sensor_timeout():
     limiter.step(0.0, RefSample(0.0), CFG)
     out = limiter.step(5.0, RefSample(CFG.x_max), CFG)
     assert out.x <= 0.5 * CFG.a_max * CFG.sensor_timeout ** 2 + ABS
+
+
+@pytest.mark.parametrize("v0, dt, target", [
+    (-0.3249123305806121, 0.0010283474765220063, "x_max"),  # gave 50.00000000000003
+    (-0.29250860471007906, 0.0018474337369372327, "x_min"),  # gave -50.00000000000001
+])
+def test_the_reported_acceleration_is_within_a_max_exactly(v0, dt, target):
+    """A step of exactly ``a_max dt`` in velocity reports ``a_max``, not a rounding past it."""
+    cfg = SafetyConfig()
+    limiter = MotionLimiter()
+    limiter.step(0.0, RefSample(0.01, v0, 0.0), cfg)
+    out = limiter.step(dt, RefSample(getattr(cfg, target), 0.0, 0.0), cfg)
+    assert abs(out.a) <= cfg.a_max

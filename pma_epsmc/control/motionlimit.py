@@ -174,4 +174,5 @@ class MotionLimiter:
             x1 = min(max(x1, cfg.x_min), cfg.x_max)
         down, up = _stop_bounds(x1, cfg)
         v1 = min(max(v1, down), up)  # likewise: on a bound, at rest
-        return RefSample(x1, v1, (v1 - v) / dt)
+        # (v +- a_max dt - v) / dt may round past a_max: the limit, not the rounding, holds
+        return RefSample(x1, v1, min(max((v1 - v) / dt, -a_max), a_max))
