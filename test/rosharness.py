@@ -14,6 +14,7 @@ shared and loaded, so no test depends on how fast anything runs.
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 from typing import Any, Callable, Optional
@@ -49,9 +50,21 @@ def settle(seconds: float = 0.3) -> None:
 
 
 class Graph:
-    """One rclpy context on ``domain_id``, nodes spun in threads, and a probe node."""
+    """
+    One rclpy context on ``domain_id``, nodes spun in threads, and a probe node.
+
+    Its nodes run in the test process, beside pytest's heap (165 000 objects by
+    test_node_reference in a full run): a full garbage collection of it holds
+    every thread, the nodes' included, for 63 ms on an idle machine, longer
+    with a core busy (a CI run saw a 122 ms gap in the commands of a controller
+    there, its watchdog silent too: the whole process held).  So the heap is
+    moved out of the collector's view while the graph lives, as the nodes'
+    own processes do once built (``main_for``'s ``gc.freeze``).
+    """
 
     def __init__(self, domain_id: int) -> None:
+        gc.collect()
+        gc.freeze()
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self._stop = threading.Event()
@@ -101,6 +114,7 @@ class Graph:
         for node in self._nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
+        gc.unfreeze()
 
     # --- the probe ----------------------------------------------------------------------
 
