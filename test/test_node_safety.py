@@ -369,10 +369,10 @@ def test_a_sample_during_the_watchdogs_wait_is_answered_and_nothing_vents(graph)
     node, sent = on_steady_time(graph, step=1e-9)  # the wait outlasts the delivery below
     pub = graph.publisher(JointState, "joint_state")
     graph.wait_matched(pub, "joint_state")
-    t = node.get_clock().now().nanoseconds * 1e-9
-    pub.publish(sample_at(t, 0.0))
+    sample = sample_at(node.get_clock().now().nanoseconds * 1e-9, 0.0)
+    pub.publish(sample)
     node._on_watchdog()
-    assert [stamp_of(m) for m in sent[1:]] == [pytest.approx(t, abs=1e-9)]  # its answer only
+    assert [m.header.stamp for m in sent[1:]] == [sample.header.stamp]  # its answer only
     assert node.sup.timeouts == 0
     node.destroy_node()
 
