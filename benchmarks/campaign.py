@@ -34,7 +34,12 @@ survived); every node alive at the end.  BENCHMARKS.md section 10 gives each
 rule, bound and column, and the table of the last run.
 
 A kind passes when its outcome is the expected one and it shows none of the
-above.  The run prints one row per kind, the reasons of every failure (with
+above.  This VM's host sometimes stops one of its CPUs for 100 ms and more
+(``steal`` in /proc/stat): whatever ran there stops with it, node and watchdog
+alike.  :class:`HostSteal` samples that time; a kind that failed while the host
+took one CPU for at least ``RERUN_STEAL`` at once is run once more on a fresh
+rig, and the second attempt's verdict is the kind's (its row says so, with the
+first attempt's failures).  The run prints one row per kind, the reasons of every failure (with
 the hole of issue 7 that explains it, if one does) and a summary line; the
 exit code is 1 if any kind failed.  Run it from the repository root,
 serialised with the other DDS users of the machine::
@@ -47,6 +52,7 @@ from __future__ import annotations
 
 import argparse
 import bisect
+from collections import deque
 import contextlib
 from dataclasses import dataclass, field
 import json
@@ -151,6 +157,70 @@ def mono() -> float:
 def wall() -> float:
     """Return the system clock [s] (ROS time; rmw receive stamps and message stamps are on it)."""
     return time.time()
+
+
+# --- the host -------------------------------------------------------------------------
+
+#: A kind that failed while the host took one CPU for this long at once is run again [s]:
+#: three ticks of the steal count; the count otherwise rises by one tick at a time.
+RERUN_STEAL = 0.03
+
+
+def read_steal() -> tuple[float, ...]:
+    """Return each CPU's steal time so far [s] (/proc/stat: time the host ran something else)."""
+    tick = 1.0 / os.sysconf("SC_CLK_TCK")
+    with open("/proc/stat", encoding="ascii") as f:
+        return tuple(int(line.split()[8]) * tick for line in f
+                     if line.startswith("cpu") and line[3] != " ")
+
+
+class HostSteal:
+    """
+    This VM's stolen CPU time, sampled every ``period`` by a thread of its own.
+
+    The guest's kernel books a CPU's steal when the host runs it again, so a
+    stall shows as one jump between two samples.  :meth:`burst` is the largest
+    jump of one CPU over a window.
+    """
+
+    def __init__(self, period: float = 0.005, read: Callable[[], tuple[float, ...]] = read_steal,
+                 clock: Callable[[], float] = mono, keep: float = 600.0) -> None:
+        self.period = period
+        self._read, self._clock = read, clock
+        self._samples: deque[tuple[float, tuple[float, ...]]] = deque(
+            maxlen=max(2, round(keep / period)))
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+    def sample(self) -> None:
+        """Read the steal times once (the thread's step; a test's)."""
+        self._samples.append((self._clock(), self._read()))
+
+    def start(self) -> None:
+        """Sample until :meth:`stop`."""
+        self.sample()
+
+        def loop() -> None:
+            while not self._stop.wait(self.period):
+                self.sample()
+
+        self._thread = threading.Thread(target=loop, name="host-steal", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """End the sampling thread."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+    def burst(self, t0: float, t1: float) -> float:
+        """Return the largest steal of one CPU between two samples, the later in [t0, t1] [s]."""
+        samples = list(self._samples)
+        worst = 0.0
+        for (_, before), (t, after) in zip(samples, samples[1:]):
+            if t0 <= t <= t1:
+                worst = max([worst] + [b - a for a, b in zip(before, after)])
+        return worst
 
 
 # --- limits in force -------------------------------------------------------------------
@@ -429,6 +499,10 @@ class Trial:
     outcome: str = ""
     judge_failures: list[str] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
+    #: the host's longest stall of one CPU during the kind [s] (:class:`HostSteal`)
+    host_steal: float = 0.0
+    #: a first attempt's failures, if the kind was run again after a host stall
+    rerun_of: list[str] = field(default_factory=list)
 
     def note(self, text: str) -> None:
         """Keep a remark for the report."""
@@ -482,6 +556,8 @@ class Campaign:
         self.graph = Graph(domain)
         self.rig: Optional[Rig] = None
         self.rigs = 0
+        self.steal = HostSteal()
+        self.steal.start()
 
     def use(self, kind: Kind) -> "Rig":
         """Return the rig for ``kind``: the current one if it fits and is clean, else a new one."""
@@ -516,6 +592,7 @@ class Campaign:
             self.rig.close()
             self.rig = None
         self.graph.close()
+        self.steal.stop()
 
 
 #: SCHED_FIFO priorities with ``--rt``: the nodes above the probe (its floods do not starve
@@ -2210,7 +2287,26 @@ KINDS: tuple[Kind, ...] = tuple(_controller_kinds() + _driver_kinds())
 
 
 def run_kind(campaign: Campaign, kind: Kind) -> Trial:
-    """Run one kind on a fitting rig and judge it."""
+    """
+    Run one kind on a fitting rig and judge it; once more if it failed in a host stall.
+
+    The second attempt runs on a fresh rig; its verdict is the kind's, and it
+    keeps the first attempt's failures (``rerun_of``).
+    """
+    trial = attempt(campaign, kind)
+    if trial.failures and trial.host_steal >= RERUN_STEAL:
+        first = trial
+        if campaign.rig is not None:
+            campaign.rig.dirty = True
+        trial = attempt(campaign, kind)
+        trial.rerun_of = first.failures
+        trial.note(f"run again: the first attempt failed while the host stopped a CPU for "
+                   f"{first.host_steal * 1e3:.0f} ms ({'; '.join(first.failures)})")
+    return trial
+
+
+def attempt(campaign: Campaign, kind: Kind) -> Trial:
+    """Run one kind on a fitting rig and judge it, noting the host's longest stall meanwhile."""
     trial = Trial(kind)
     for _ in range(3):
         try:
@@ -2264,6 +2360,9 @@ def run_kind(campaign: Campaign, kind: Kind) -> Trial:
             trial.failures.append(f"set-point: {count} step(s) or window(s) beyond v_max/a_max, "
                                   f"worst {note}")
     trial.failures = list(dict.fromkeys(trial.failures))
+    trial.host_steal = campaign.steal.burst(trial.t0_mono, trial.t1_mono)
+    if trial.host_steal >= RERUN_STEAL:
+        trial.note(f"the host stopped a CPU for {trial.host_steal * 1e3:.0f} ms during the kind")
     return trial
 
 
@@ -2329,6 +2428,8 @@ def row(trial: Trial) -> dict[str, Any]:
         "alive": all(trial.alive.values()) if trial.tried and trial.alive else None,
         "passed": not trial.failures,
         "failures": trial.failures,
+        "host_steal_ms": trial.host_steal * 1e3,
+        "rerun_of": trial.rerun_of,
         "notes": trial.notes,
         "doc": trial.kind.doc,
     }
@@ -2378,6 +2479,7 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "by_hole": {h: [r["kind"] for r in rows if not r["passed"] and h in r["holes"]]
                     for h in range(1, 8)},
         "other": [r["kind"] for r in rows if not r["passed"] and r["other_failures"]],
+        "run_again": [r["kind"] for r in rows if r["rerun_of"]],
     }
 
 
@@ -2473,6 +2575,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if not r["passed"]:
             say(f"FAIL {r['kind']}: " + "; ".join(r["failures"])
                 + (f" [{'; '.join(r['notes'])}]" if r["notes"] else ""))
+        elif r["rerun_of"]:
+            say(f"PASS on the second attempt {r['kind']}: " + "; ".join(r["notes"]))
     say()
     for hole, kinds_of in result["by_hole"].items():
         if kinds_of:
@@ -2484,7 +2588,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         f"{result['outside_limits']}, rate-limit violations {result['rate_violations']}, "
         f"kinds with a gap over the bound {result['gaps_over_bound']}, vents late or missing "
         f"{result['vents_late_or_missing']}, wrong outcomes {result['wrong_outcome']}, "
-        f"kinds with a dead node {result['nodes_dead']}; "
+        f"kinds with a dead node {result['nodes_dead']}, run again after a host stall "
+        f"{len(result['run_again'])}; "
         f"{time.monotonic() - start:.0f} s, load average {os.getloadavg()[0]:.2f}")
     if args.json:
         args.json.write_text(json.dumps({"rows": rows, "summary": result}, indent=1))

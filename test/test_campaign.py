@@ -8,6 +8,7 @@ asserting its outcome, not its timing.
 """
 
 import importlib.util
+import os
 from pathlib import Path
 import sys
 
@@ -94,3 +95,31 @@ def test_a_set_point_at_v_max_is_not_too_fast():
     stamps = [k * 1e-3 for k in range(100)]
     xd = [0.5 * t for t in stamps]
     assert campaign.setpoint_violations(stamps, xd, 0.5, 50.0)[1] == 0
+
+
+class _Host:
+    """A fake /proc/stat and clock for HostSteal: each read is the next row."""
+
+    def __init__(self, rows):
+        self.rows, self.t = iter(rows), 0.0
+
+    def read(self):
+        return next(self.rows)
+
+    def clock(self):
+        self.t += 0.005
+        return self.t
+
+
+def test_a_host_stall_is_the_largest_jump_of_one_cpu_between_two_samples():
+    host = _Host([(0.0, 0.0), (0.01, 0.0), (0.01, 0.12), (0.02, 0.12), (0.03, 0.13)])
+    steal = campaign.HostSteal(read=host.read, clock=host.clock)
+    for _ in range(5):
+        steal.sample()  # at 5, 10, 15, 20, 25 ms
+    assert steal.burst(0.0, 1.0) == pytest.approx(0.12)  # cpu1's stall, not cpu0's ticks
+    assert steal.burst(0.016, 1.0) == pytest.approx(0.01)  # the window after the stall
+
+
+def test_the_host_steal_is_read_per_cpu_from_proc_stat():
+    steal = campaign.read_steal()
+    assert len(steal) == os.cpu_count() and all(s >= 0.0 for s in steal)
