@@ -18,8 +18,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from pma_epsmc.driver.emulator import cli_process
+from pma_epsmc.nodes import joints
 from pma_epsmc.nodes.common import from_sec
-from pma_epsmc.nodes.controller_node import STATE_FIELDS
+from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 from pma_epsmc.nodes.sim_node import TRUE_FIELDS
 from pma_epsmc.params.files import load_param_file, SOURCE_ROOT
 
@@ -179,3 +180,19 @@ def test_a_joint_with_a_refused_parameter_stops_the_whole_process_with_exit_code
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 2, out
     assert "/knee/controller: invalid ControllerNodeConfig: controller: 'no_such_law'" in out
+
+
+def test_each_hosted_controller_has_the_other_joints_as_its_peers():
+    """The watchdog's wait answers the other joints (test_node_safety) of the ones built here."""
+    graph = Graph(DOMAIN)
+    try:
+        nodes = joints.build("multi_controller", ControllerNode, "controller", context=graph.ctx)
+        try:
+            _, hip, knee = nodes
+            assert (hip.get_namespace(), knee.get_namespace()) == ("/hip", "/knee")
+            assert hip.peers == [knee] and knee.peers == [hip]
+        finally:
+            for node in nodes:
+                node.destroy_node()
+    finally:
+        graph.close()

@@ -23,8 +23,9 @@ config/leg.yaml).
 
 from __future__ import annotations
 
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
+from rclpy.context import Context
 from rclpy.node import Node
 
 from pma_epsmc.nodes import controller_node, sim_node
@@ -42,8 +43,8 @@ HOSTS: dict[str, tuple[Callable[..., Node], str]] = {
 class JointHost(Node):
     """The process's own node: declares ``joints``; its namespace is the joints' base."""
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
         params = Params(self)
         self.cfg: JointsConfig = params.declare("", JointsConfig(), key="node")
         params.start()
@@ -56,20 +57,24 @@ def pinned(namespace: str, name: str) -> list[str]:
     return ["--ros-args", "-r", f"__ns:={namespace}", "-r", f"__node:={name}"]
 
 
-def build(host: str, joint: Callable[..., Node], joint_node: str) -> list[Node]:
+def build(host: str, joint: Callable[..., Node], joint_node: str,
+          context: Optional[Context] = None) -> list[Node]:
     """
     Return the host node ``host`` and one ``joint`` node per joint, in that order.
+
+    All on ``context`` (rclpy's default if None).
 
     A joint that fails to build (a bad parameter) destroys the nodes built
     before it and raises, so no half-built leg runs; a ValueError then names
     the joint's node. Each joint's controller knows the others (``peers``): its
     watchdog's wait for a due vent keeps answering them.
     """
-    nodes: list[Node] = [JointHost(host)]
+    nodes: list[Node] = [JointHost(host, context=context)]
     try:
         for ns in nodes[0].namespaces:
             try:
-                nodes.append(joint(node_name=joint_node, cli_args=pinned(ns, joint_node)))
+                nodes.append(joint(node_name=joint_node, cli_args=pinned(ns, joint_node),
+                                   context=context))
             except ValueError as exc:
                 raise ValueError(f"{ns}/{joint_node}: {exc}") from exc
     except BaseException:
