@@ -12,6 +12,7 @@ backend's warnings logged.
 """
 
 import itertools
+import math
 import os
 import queue
 import threading
@@ -47,6 +48,8 @@ class StepBackend(Backend):
 
     name = "step"
     paced = True
+    #: Reads wait for the test's feed, not the device's: sampling never counts as stalled here.
+    read_timeout = math.inf
 
     def __init__(self) -> None:
         super().__init__()
@@ -280,6 +283,21 @@ def test_stopped_sampling_thread_latches_a_fault_reactivation_does_not_clear(mak
     rig.driver.trigger_deactivate()
     rig.driver.trigger_activate()
     assert latched(rig, "sampling stopped")
+
+
+class StallingBackend(StepBackend):
+    """A step backend whose reads count as lost after 1 s without a sample (driving holds 1 s)."""
+
+    read_timeout = 1.0
+
+
+def test_a_read_blocked_in_the_device_is_a_fault_that_the_executor_vents_and_reports(make_rig):
+    """The read never returns, so the sampling thread's own timeouts cannot run: the node's do."""
+    rig = make_rig(backend_cls=StallingBackend)
+    driving(rig)
+    rig.sample()
+    rig.t += 2 * StallingBackend.read_timeout + 1.1e-3  # the check's bound since that sample
+    assert latched(rig, "sampling stalled")
 
 
 def test_reset_after_a_stopped_sampling_thread_restores_the_watchdog(make_rig):

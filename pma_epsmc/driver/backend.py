@@ -70,6 +70,18 @@ class Backend(ABC):
         self._dac: Optional[Dac] = None
         self.period: Optional[float] = None
 
+    @property
+    def read_timeout(self) -> Optional[float]:
+        """
+        Return how long a read may go without a sample before the device counts as lost [s].
+
+        A backend whose read gives up on its own after a time says it (the
+        serial board: ``serial.sample_timeout``); None leaves the driver's
+        ``command_timeout``.  The driver checks it from its executor too,
+        so a read blocked in the device still faults.
+        """
+        return None
+
     @classmethod
     def from_params(cls, params: "DriverParams") -> "Backend":
         """Build the backend, not yet open, from the driver's whole parameter tree."""

@@ -153,6 +153,11 @@ class SerialBackend(Backend):
             if self.info is not None and self._port is not None:
                 self._send_slew()
 
+    @property
+    def read_timeout(self) -> float:
+        """Return ``serial.sample_timeout``: a read without a sample for that long raises."""
+        return self.params.sample_timeout
+
     def slew_step(self) -> int:
         """Largest DAC code change per board period at ``max_rate``: rounded down, at least 1."""
         assert self.max_rate is not None and self.info is not None

@@ -149,6 +149,7 @@ class DriverNode(LifecycleNode):
         self.intervals = Window()
         self.latency = Window()
         self._t_sample: Optional[float] = None
+        self._t_started = self._now()  #: when the sampling thread started
         self.params.start(self._check_params, self._apply_params)
 
         self._msg = JointState(name=[self.cfg.joint_name])
@@ -164,6 +165,7 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_timer(self.cfg.diagnostics_period, self.publish_diagnostics,
                           clock=self.steady)
+        self.create_timer(STALL_CHECK_PERIOD, self._check_sampling, clock=self.steady)
         self.context.on_shutdown(self.release)  # rclpy.shutdown() in this process vents at once
         self.get_logger().info(f"driver on backend {self.cfg.backend}")
         if self.cfg.autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
@@ -245,6 +247,7 @@ class DriverNode(LifecycleNode):
             self._sensor = SensorChain(cfg.sensor, cfg.checks)
             self.sup.opened()
         self._stop.clear()
+        self._t_sample, self._t_started = None, self._now()
         self._thread = threading.Thread(target=self._loop, name="driver-sampling", daemon=True)
         self._thread.start()
         self.get_logger().info(
@@ -268,6 +271,30 @@ class DriverNode(LifecycleNode):
                 backend.close()
             except BackendError as exc:
                 self.get_logger().error(f"closing {backend.name}: {exc}")
+
+    def _check_sampling(self) -> None:
+        """
+        Fault if sampling has taken no sample for twice the backend's read timeout plus a period.
+
+        The sampling thread's own timeouts run only when its read returns: a
+        read blocked in the device or its kernel driver would leave the
+        valve's state unreported and the position stale, so the executor
+        checks the thread's progress too (every :data:`STALL_CHECK_PERIOD`).
+        Twice: a thread that is only held up (a loaded machine) meets its own
+        timeout first, and this check stays the backstop for a read that does
+        not return.
+        """
+        backend = self._backend
+        if backend is None or self.sup.fault or not self._sampling():
+            return
+        last = self._t_started if self._t_sample is None else self._t_sample
+        timeout = backend.read_timeout
+        bound = 2.0 * (self.cfg.command_timeout if timeout is None else timeout) + (
+            backend.period or self.cfg.period)
+        quiet = self._now() - last
+        if quiet > bound:
+            self._set_fault(f"sampling stalled: no sample from {backend.name} for "
+                            f"{quiet * 1e3:.0f} ms (a read blocked in the device?)", broken=True)
 
     def _sampling(self) -> bool:
         """Whether the sampling thread (watchdog, sensor checks) is alive."""
@@ -570,6 +597,9 @@ class DriverNode(LifecycleNode):
             diagnostics(self, "driver", _LEVEL[mode], message, self.cfg.joint_name, values)
         )
 
+
+#: How often the executor checks that the sampling thread still takes samples [s].
+STALL_CHECK_PERIOD = 0.01
 
 #: Between two samples, commands are written at most this fraction of ``period`` apart.
 MIN_WRITE_INTERVAL = 0.5
