@@ -36,10 +36,11 @@ rule, bound and column, and the table of the last run.
 A kind passes when its outcome is the expected one and it shows none of the
 above.  This VM's host sometimes stops one of its CPUs for 100 ms and more
 (``steal`` in /proc/stat): whatever ran there stops with it, node and watchdog
-alike.  :class:`HostSteal` samples that time; a kind that failed while the host
-took one CPU for at least ``RERUN_STEAL`` at once is run once more on a fresh
-rig, and the second attempt's verdict is the kind's (its row says so, with the
-first attempt's failures).  The run prints one row per kind, the reasons of every failure (with
+alike.  :class:`HostSteal` samples that time; a kind whose only failures are
+time bounds missed (:func:`only_late`) while the host stopped one CPU for more
+than 20 ms at once (``RERUN_STEAL``) is run once more on a fresh rig, and the
+second attempt's verdict is the kind's (its row says so, with the first
+attempt's failures).  The run prints one row per kind, the reasons of every failure (with
 the hole of issue 7 that explains it, if one does) and a summary line; the
 exit code is 1 if any kind failed.  Run it from the repository root,
 serialised with the other DDS users of the machine::
@@ -161,8 +162,9 @@ def wall() -> float:
 
 # --- the host -------------------------------------------------------------------------
 
-#: A kind that failed while the host took one CPU for this long at once is run again [s]:
-#: three ticks of the steal count; the count otherwise rises by one tick at a time.
+#: A kind that missed a time bound while the host's steal of one CPU jumped by this much
+#: between two samples is run again [s]: three ticks of the count (booked in whole ticks,
+#: so a stop of more than 20 ms); otherwise the count rises by one tick at a time.
 RERUN_STEAL = 0.03
 
 
@@ -2294,7 +2296,7 @@ def run_kind(campaign: Campaign, kind: Kind) -> Trial:
     keeps the first attempt's failures (``rerun_of``).
     """
     trial = attempt(campaign, kind)
-    if trial.failures and trial.host_steal >= RERUN_STEAL:
+    if trial.failures and trial.host_steal >= RERUN_STEAL and only_late(trial):
         first = trial
         if campaign.rig is not None:
             campaign.rig.dirty = True
@@ -2303,6 +2305,20 @@ def run_kind(campaign: Campaign, kind: Kind) -> Trial:
         trial.note(f"run again: the first attempt failed while the host stopped a CPU for "
                    f"{first.host_steal * 1e3:.0f} ms ({'; '.join(first.failures)})")
     return trial
+
+
+def only_late(trial: Trial) -> bool:
+    """
+    Tell whether every failure of ``trial`` is a time bound missed, what a host stall can cause.
+
+    A command gap, a vent that came late, a fault reported late: yes; a
+    command outside a limit, a rate violation, a bad sample reaching the law,
+    a missing vent, a wrong outcome, a dead node: no, never run again.
+    """
+    late_vent = (trial.vent is not None and math.isfinite(trial.vent_latency)
+                 and trial.vent_latency > trial.vent.bound)
+    return all(f.startswith(("command gap", "fault reported"))
+               or (late_vent and f == trial.vent_note) for f in trial.failures)
 
 
 def attempt(campaign: Campaign, kind: Kind) -> Trial:
@@ -2452,7 +2468,8 @@ def format_row(r: dict[str, Any]) -> str:
     alive = "-" if r["alive"] is None else "yes" if r["alive"] else "NO"
     why = [f"hole {','.join(map(str, r['holes']))}"] if r["holes"] else []
     why += ["other"] if r["other_failures"] else []
-    verdict = "pass" if r["passed"] else f"FAIL ({', '.join(why)})"
+    verdict = ("pass" + (" (run again)" if r["rerun_of"] else "") if r["passed"]
+               else f"FAIL ({', '.join(why)})")
     return (f"{r['kind']:<38} {'yes' if r['tried'] else 'NO':>5} {r['outcome'][:34]:<34} "
             f"{cmd:>17} {num(r['raw_rate_mpa_s'], '.0f'):>10} {r['rate_violations']:>4} "
             f"{num(r['max_gap_ms'], '.1f'):>6} {vent:>13} {alive:>5}  "

@@ -123,3 +123,15 @@ def test_a_host_stall_is_the_largest_jump_of_one_cpu_between_two_samples():
 def test_the_host_steal_is_read_per_cpu_from_proc_stat():
     steal = campaign.read_steal()
     assert len(steal) == os.cpu_count() and all(s >= 0.0 for s in steal)
+
+
+@pytest.mark.parametrize("failures, again", [
+    (["command gap 173.2 ms at the receiver, 135.8 ms at the sender > 51.0 ms"], True),
+    (["fault reported 983 ms after the kill"], True),
+    (["command gap 60.0 ms at the receiver, 60.0 ms at the sender > 51.0 ms",
+      "command: 1 outside the limits in force, first 510.0 kPa"], False),
+    (["1 bad sample(s) reached the law"], False),
+])
+def test_only_a_missed_time_bound_is_run_again_after_a_host_stall(failures, again):
+    trial = campaign.Trial(campaign.KINDS[0], failures=failures)
+    assert campaign.only_late(trial) is again

@@ -16,6 +16,7 @@ import math
 import os
 import queue
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
@@ -31,6 +32,7 @@ from std_srvs.srv import Trigger
 from pma_epsmc.driver.backend import Backend, BackendError
 from pma_epsmc.driver.chain import Dac, ValveScale
 from pma_epsmc.driver.serial_backend import BoardTimeout
+from pma_epsmc.nodes import driver_node
 from pma_epsmc.nodes.common import spin_until
 from pma_epsmc.nodes.driver_node import DriverNode
 
@@ -286,9 +288,16 @@ def test_stopped_sampling_thread_latches_a_fault_reactivation_does_not_clear(mak
 
 
 class StallingBackend(StepBackend):
-    """A step backend whose reads count as lost after 1 s without a sample (driving holds 1 s)."""
+    """A step backend whose reads may take 1 s (the stall bound: 2 s and a period)."""
 
     read_timeout = 1.0
+
+
+def advance_until_faulted(rig, step=0.1, until=10.0):
+    """Move the clock on by ``step`` per check of the executor until an ERROR (or ``until``)."""
+    while rig.error() is None and rig.t < until:
+        rig.t += step  # below STALL_HELD: a check that sees it is not a hold of the process
+        time.sleep(2 * driver_node.STALL_CHECK_PERIOD)  # (a check missed: it waits for more)
 
 
 def test_a_read_blocked_in_the_device_is_a_fault_that_the_executor_vents_and_reports(make_rig):
@@ -296,8 +305,23 @@ def test_a_read_blocked_in_the_device_is_a_fault_that_the_executor_vents_and_rep
     rig = make_rig(backend_cls=StallingBackend)
     driving(rig)
     rig.sample()
-    rig.t += 2 * StallingBackend.read_timeout + 1.1e-3  # the check's bound since that sample
+    began = rig.t  # the next read begins at once
+    advance_until_faulted(rig)
+    bound = rig.driver.stall_bound(rig.backend)
+    assert bound == pytest.approx(2 * StallingBackend.read_timeout + 1e-3)
+    assert rig.t - began > bound
     assert latched(rig, "sampling stalled")
+
+
+def test_a_hold_of_the_whole_process_gives_the_read_its_full_bound_again(make_rig):
+    """A stopped host (the clock jumps, no check ran): its backlog is read, no fault."""
+    rig = make_rig(backend_cls=StallingBackend)
+    driving(rig)
+    rig.sample()
+    rig.t += 10.0  # far beyond the bound, in one jump: the executor was held too
+    time.sleep(4 * driver_node.STALL_CHECK_PERIOD)
+    rig.sample()
+    assert rig.error() is None
 
 
 def test_reset_after_a_stopped_sampling_thread_restores_the_watchdog(make_rig):

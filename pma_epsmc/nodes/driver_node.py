@@ -19,7 +19,9 @@ stamp, are dropped (counted on the diagnostics) and so do not feed the watchdog.
 The valve is vented, and the reason reported on ``/diagnostics``, when the
 node is not active, when no fresh command came for ``command_timeout``, on a
 latched ``estop`` (std_msgs/Bool true), on an implausible sensor sample, on
-any backend error, when the sampling thread stops (a bug), and on shutdown
+any backend error, when the sampling thread stops (a bug) or a read of the
+backend blocks beyond :meth:`DriverNode.stall_bound` (the executor times each
+read: a read stuck in the device starves the watchdog), and on shutdown
 or SIGINT/SIGTERM.  Faults and e-stops latch until ``~/reset`` (std_srvs/Trigger;
 reopens a failed backend and restarts a stopped sampling thread); neither a
 lifecycle transition nor a new *configure* clears them.  The one exception is
@@ -149,7 +151,13 @@ class DriverNode(LifecycleNode):
         self.intervals = Window()
         self.latency = Window()
         self._t_sample: Optional[float] = None
-        self._t_started = self._now()  #: when the sampling thread started
+        #: When the sampling thread's current read began (None: not in a read).
+        self._t_read: Optional[float] = None
+        #: When the executor last checked the reads (:meth:`_check_sampling`), and when it
+        #: last resumed from a hold of the whole process.
+        self._t_checked = self._t_resumed = self._now()
+        #: A sampling thread that outlived its release, blocked in a read (no reopen then).
+        self._blocked: Optional[threading.Thread] = None
         self.params.start(self._check_params, self._apply_params)
 
         self._msg = JointState(name=[self.cfg.joint_name])
@@ -225,6 +233,9 @@ class DriverNode(LifecycleNode):
     # --- backend ------------------------------------------------------------------------
 
     def _open(self) -> None:
+        if self._blocked is not None and self._blocked.is_alive():
+            raise BackendError("the last sampling thread is still blocked in a read of the "
+                               "device: restart the driver")
         zero_file = self.cfg.zero_file
         offset = load_zero(zero_file) if zero_file else None
         if offset is not None:
@@ -247,7 +258,7 @@ class DriverNode(LifecycleNode):
             self._sensor = SensorChain(cfg.sensor, cfg.checks)
             self.sup.opened()
         self._stop.clear()
-        self._t_sample, self._t_started = None, self._now()
+        self._t_sample = self._t_read = None
         self._thread = threading.Thread(target=self._loop, name="driver-sampling", daemon=True)
         self._thread.start()
         self.get_logger().info(
@@ -264,6 +275,8 @@ class DriverNode(LifecycleNode):
         thread, self._thread = self._thread, None
         if thread is not None and thread is not threading.current_thread():
             thread.join(5.0)
+            if thread.is_alive():
+                self._blocked = thread
         with self._lock:
             backend, self._backend = self._backend, None
         if backend is not None:
@@ -274,27 +287,41 @@ class DriverNode(LifecycleNode):
 
     def _check_sampling(self) -> None:
         """
-        Fault if sampling has taken no sample for twice the backend's read timeout plus a period.
+        Fault if a read of the backend has gone on for longer than :meth:`stall_bound`.
 
-        The sampling thread's own timeouts run only when its read returns: a
-        read blocked in the device or its kernel driver would leave the
-        valve's state unreported and the position stale, so the executor
-        checks the thread's progress too (every :data:`STALL_CHECK_PERIOD`).
-        Twice: a thread that is only held up (a loaded machine) meets its own
-        timeout first, and this check stays the backstop for a read that does
-        not return.
+        The sampling thread's own timeouts run only when its read returns, and
+        it runs the command watchdog and the sensor checks: a read blocked in
+        the device or its kernel driver would starve them, so the executor
+        times each read too (every :data:`STALL_CHECK_PERIOD`).  A check that
+        comes late by more than :data:`STALL_HELD` (the whole process was held,
+        e.g. a stopped or starved host) restarts the count from now: the thread
+        gets its full bound to read the backlog.
         """
-        backend = self._backend
-        if backend is None or self.sup.fault or not self._sampling():
+        now = self._now()
+        if now - self._t_checked > STALL_HELD:
+            self._t_resumed = now
+        self._t_checked = now
+        backend, began = self._backend, self._t_read
+        if backend is None or began is None or self.sup.fault or not self._sampling():
             return
-        last = self._t_started if self._t_sample is None else self._t_sample
+        reading = now - max(began, self._t_resumed)
+        bound = self.stall_bound(backend)
+        if reading > bound:
+            self._set_fault(
+                f"sampling stalled: a read of {backend.name} blocked for "
+                f"{reading * 1e3:.0f} ms (bound {bound * 1e3:.0f} ms)", broken=True)
+
+    def stall_bound(self, backend: Backend) -> float:
+        """
+        Return how long one read may take before sampling counts as stalled [s].
+
+        Twice the backend's read timeout (else ``command_timeout``) plus a
+        period, at least :data:`STALL_FLOOR`: a thread that is only held up
+        (a loaded machine) is not a fault; a read that does not return is.
+        """
         timeout = backend.read_timeout
-        bound = 2.0 * (self.cfg.command_timeout if timeout is None else timeout) + (
-            backend.period or self.cfg.period)
-        quiet = self._now() - last
-        if quiet > bound:
-            self._set_fault(f"sampling stalled: no sample from {backend.name} for "
-                            f"{quiet * 1e3:.0f} ms (a read blocked in the device?)", broken=True)
+        base = self.cfg.command_timeout if timeout is None else timeout
+        return max(STALL_FLOOR, 2.0 * base + (backend.period or self.cfg.period))
 
     def _sampling(self) -> bool:
         """Whether the sampling thread (watchdog, sensor checks) is alive."""
@@ -353,7 +380,9 @@ class DriverNode(LifecycleNode):
                 elif delay < -10 * self.cfg.period:
                     next_t = self._now()  # far behind: resynchronise, do not race
             try:
+                self._t_read = self._now()
                 v = backend.read_position_voltage()
+                self._t_read = None
                 self._on_sample(v, self._now())
             except SelfVented as exc:
                 if not self._rearm_after(exc):
@@ -598,8 +627,13 @@ class DriverNode(LifecycleNode):
         )
 
 
-#: How often the executor checks that the sampling thread still takes samples [s].
-STALL_CHECK_PERIOD = 0.01
+#: How often the executor times the sampling thread's current read [s].
+STALL_CHECK_PERIOD = 0.05
+#: A check this late means the whole process was held: the read's time restarts [s].
+STALL_HELD = 3 * STALL_CHECK_PERIOD
+#: The least time a read may take before sampling counts as stalled [s] (a VM's host
+#: stops a CPU for 100 ms now and then: BENCHMARKS.md section 10).
+STALL_FLOOR = 0.5
 
 #: Between two samples, commands are written at most this fraction of ``period`` apart.
 MIN_WRITE_INTERVAL = 0.5
