@@ -68,7 +68,6 @@ class TrajectoryIntake:
         self._clock = clock
         self._on_restart = on_restart
         self._proc: Optional[subprocess.Popen] = None
-        self._poll = select.poll()
         self._buf = bytearray()
         self._exited = -math.inf
         self._spawn()
@@ -84,7 +83,7 @@ class TrajectoryIntake:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
         )
         os.set_blocking(self._proc.stdout.fileno(), False)
-        self._poll = select.poll()
+        self._poll = select.poll()  # a new child's pipe: a poll of its own
         self._poll.register(self._proc.stdout.fileno(), select.POLLIN)
         self._buf.clear()
 
