@@ -57,9 +57,11 @@ def _cost_lines(text: str, names: set[str]) -> dict[str, str]:
 def run(args: argparse.Namespace) -> int:
     """Tune the requested controllers and write the gains file."""
     optimiser = args.optimiser or ("nelder-mead" if args.family is None else "scipy")
-    # The nominal tuning reproduces the paper-reproduction gains: no trip penalty there.
+    # The nominal tuning reproduces the paper-reproduction gains: no trip penalty, no fast run.
+    nominal = args.family is None
     settings = TuneSettings(budget=args.budget, seed=args.seed, optimiser=optimiser,
-                            w_trip=0.0 if args.family is None else TuneSettings.w_trip)
+                            w_trip=0.0 if nominal else TuneSettings.w_trip,
+                            w_fast=0.0 if nominal else TuneSettings.w_fast)
     out = args.out or (shipped.NOMINAL_GAINS_FILE if args.family is None else shipped.GAINS_FILE)
     model = shipped.load_model(args.model)
     rig_params = RigParams.load(args.plant) if args.plant else RigParams()
@@ -126,7 +128,10 @@ def run(args: argparse.Namespace) -> int:
         f"{settings.push_at:g} s; + {settings.w_overshoot:g} x overshoot beyond "
         f"{settings.overshoot_limit * 1e3:g} mm after a {settings.hold_for:g} s hold at "
         f"{settings.hold_at:g} s"
-        + (f"; + {settings.w_trip:g} m for each of the two runs on which the oscillation "
+        + (f"; + {settings.w_fast:g} MaxERROR of a {settings.fast_duration:g} s "
+           f"{settings.fast_frequency:g} Hz sine from rest (steady window), 1 m if above "
+           f"{settings.fast_lost_above * 1e3:g} mm" if settings.w_fast else "")
+        + (f"; + {settings.w_trip:g} m for each run on which the oscillation "
            f"supervisor (default safety.*) trips" if settings.w_trip else "")
         + "\n"
     ) + "\n".join(line for n in result for line in (lines.get(n) or kept.get(n),) if line)

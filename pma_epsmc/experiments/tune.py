@@ -21,7 +21,17 @@ resuming safely is a constraint of the job, as stiff for every law.  Each of
 the two runs on which the controller node's oscillation supervisor (its
 shipped ``safety.*``) would trip adds ``w_trip``: gains that the node would
 vent are no candidates, for any law (the nominal tuning, which reproduces the
-paper's gains, leaves it at 0: ``pma-epsmc tune`` without ``--family``).  The
+paper's gains, leaves it at 0: ``pma-epsmc tune`` without ``--family``).  With
+``w_fast`` > 0 (robust tuning; the nominal tuning sets 0 and runs no fast run) a
+third, fast run from rest, a 1 Hz sine of the paper's amplitude for 3 s, adds
+``w_fast`` times its steady MaxERROR, or 1 m (as a diverged evaluation) if that
+exceeds ``fast_lost_above``; its trip counts as the other two's.  The 0.3 Hz
+reference alone let laws be tuned into losing the faster one on weak muscles
+(BENCHMARKS.md section 14); ``w_fast`` 0.05, a fifth of ``w_max``, makes the
+fast run a guard, not a goal beside the paper's reference, and
+``fast_lost_above`` 4 mm sits a fifth below the bench's 5 mm divergence bound,
+as the bench's 50 rigs reach past the tuning's.  The steady window of 3 s
+(from 1 s) gives the 20 s run's MaxERROR within 0.1 mm on the tuning rigs.  The
 tuning hold is shorter and earlier than the benchmark's, and the benchmark's
 loads are masses, not this force.
 
@@ -64,6 +74,7 @@ import numpy as np
 
 from pma_epsmc.control.laws import LoopConfig, REGISTRY
 from pma_epsmc.control.model import PmaModel
+from pma_epsmc.control.reference import Sinusoid
 from pma_epsmc.experiments.parallel import Mapper
 from pma_epsmc.experiments.scenarios import (
     oscillation_trip,
@@ -107,6 +118,20 @@ class TuneSettings:
         "cost per tuning run on which the node's oscillation supervisor trips (a diverged "
         "evaluation costs 1 m)", "m",
     )
+    w_fast: float = param(
+        0.05, 0.0, 100.0,
+        "weight of the fast run's MaxERROR in the cost (0: no fast run, the nominal tuning)",
+    )
+    fast_frequency: float = param(
+        1.0, 0.1, 10.0, "frequency of the fast run's sine (the paper's amplitude)", "Hz"
+    )
+    fast_duration: float = param(
+        3.0, 1.0, 600.0, "length of the fast run (steady window from one period)", "s"
+    )
+    fast_lost_above: float = param(
+        4e-3, 1e-4, 0.05,
+        "the fast run's steady MaxERROR above which it costs as a lost run (1 m)", "m",
+    )
     push_force: float = param(
         -10.0, -1e3, 1e3, "external force in the tracking run (negative resists)", "N"
     )
@@ -130,14 +155,26 @@ class TuneSettings:
         validate(self)
 
 
+def fast_cost(metrics: dict[str, float], settings: TuneSettings) -> float:
+    """
+    Return the fast run's term [m]: ``w_fast`` MaxERROR, 1 m if it lost the reference.
+
+    Lost: steady MaxERROR above ``fast_lost_above`` or not finite, as a
+    diverged evaluation costs.
+    """
+    error = metrics["max_error_m"]
+    return settings.w_fast * error if error <= settings.fast_lost_above else 1.0
+
+
 def cost(
     metrics: dict[str, float], recovery: dict[str, float], settings: TuneSettings,
-    tripped: int = 0,
+    tripped: int = 0, fast: Optional[dict[str, float]] = None,
 ) -> float:
     """
     Return the tuning cost [m] of a tracking run's and a recovery run's metrics.
 
-    ``tripped``: how many of the two runs tripped the oscillation supervisor.
+    ``tripped``: how many of the runs tripped the oscillation supervisor;
+    ``fast``: the fast run's metrics (:func:`fast_cost`), if there is one.
     """
     value = (
         metrics["mean_abs_error_m"]
@@ -145,7 +182,8 @@ def cost(
         + settings.w_chatter * (metrics["chattering_index"] - 1.0)
         + settings.w_overshoot * max(0.0, recovery["overshoot_m"] - settings.overshoot_limit)
     )
-    return (value if math.isfinite(value) else 1.0) + settings.w_trip * tripped
+    extra = 0.0 if fast is None else fast_cost(fast, settings)
+    return (value if math.isfinite(value) else 1.0) + extra + settings.w_trip * tripped
 
 
 def family_cost(
@@ -175,9 +213,16 @@ def rig_cost(task: tuple[str, Any, PmaModel, RigParams, TuneSettings]) -> float:
     trace = track(name, gains, model, rig, settings.duration, event=push.event(), loop=loop)
     held = track(name, gains, model, rig, hold.t_release + hold.window, event=hold.event(),
                  loop=loop)
-    tripped = sum(bool(oscillation_trip(run, loop)) for run in (trace, held))
+    runs = [trace, held]
+    fast = None
+    if settings.w_fast > 0.0:
+        sine = Sinusoid(frequency=settings.fast_frequency)
+        runs.append(track(name, gains, model, rig, settings.fast_duration, reference=sine,
+                          loop=loop))
+        fast = tracking_metrics(runs[-1], steady_start(sine))
+    tripped = sum(bool(oscillation_trip(run, loop)) for run in runs)
     return cost(tracking_metrics(trace, steady_start()), recovery_metrics(held, hold), settings,
-                tripped)
+                tripped, fast)
 
 
 def nelder_mead_bounded(
