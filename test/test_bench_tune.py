@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from pma_epsmc.experiments.scenarios import (
 from pma_epsmc.experiments.tune import (
     cost,
     family_cost,
+    fast_cost,
     nelder_mead_bounded,
     qmc_nelder_mead,
     rig_cost,
@@ -215,8 +217,9 @@ def test_gains_that_trip_the_oscillation_supervisor_pay_the_penalty():
     penalised = rig_cost((*task, settings))
     plain = rig_cost((*task, dataclasses.replace(settings, w_trip=0.0)))
     assert plain < 0.1  # finite and small without the penalty: the trip is what costs
-    runs_tripped = (penalised - plain) / settings.w_trip  # one or both of the two runs
-    assert round(runs_tripped) in (1, 2) and runs_tripped == pytest.approx(round(runs_tripped))
+    # one to all three runs: tracking, hold and release, the fast sine
+    runs_tripped = (penalised - plain) / settings.w_trip
+    assert round(runs_tripped) in (1, 2, 3) and runs_tripped == pytest.approx(round(runs_tripped))
 
 
 def test_the_shipped_gains_pay_no_trip_penalty():
@@ -230,6 +233,59 @@ def test_the_shipped_gains_pay_no_trip_penalty():
 def test_cost_of_a_diverged_run_is_large_and_finite():
     bad = {"mean_abs_error_m": math.inf, "max_error_m": math.inf, "chattering_index": 1.0}
     assert cost(bad, {"overshoot_m": 0.0}, TuneSettings()) == 1.0
+
+
+@pytest.mark.parametrize("fast_error", [math.inf, math.nan, 4.0001e-3, 0.05])
+def test_a_fast_run_that_lost_the_reference_costs_as_a_lost_run(fast_error):
+    settings = TuneSettings()
+    track_m = {"mean_abs_error_m": 1e-4, "max_error_m": 2e-4, "chattering_index": 1.0}
+    plain = cost(track_m, {"overshoot_m": 0.0}, settings)
+    lost = cost(track_m, {"overshoot_m": 0.0}, settings, fast={"max_error_m": fast_error})
+    assert lost == pytest.approx(plain + 1.0)
+
+
+def test_a_tracked_fast_run_adds_its_weighted_max_error():
+    settings = TuneSettings()
+    assert settings.w_fast > 0.0
+    track_m = {"mean_abs_error_m": 1e-4, "max_error_m": 2e-4, "chattering_index": 1.0}
+    plain = cost(track_m, {"overshoot_m": 0.0}, settings)
+    for error in (1e-3, settings.fast_lost_above):
+        assert fast_cost({"max_error_m": error}, settings) == pytest.approx(
+            settings.w_fast * error)
+        assert cost(track_m, {"overshoot_m": 0.0}, settings, fast={"max_error_m": error}) == (
+            pytest.approx(plain + settings.w_fast * error))
+
+
+#: SMC's robust gains before the tuning had a fast run (commit 0348d86): on the family's
+#: first corner (weak, stiff, 2 kg, slowest valve) they track the paper's 0.3 Hz reference
+#: but lose the 1 Hz sine (7 mm steady MaxERROR; BENCHMARKS.md section 14).
+SMC_LOSING_1HZ = {"lam": 30.7247, "k": 2.55816, "phi": 0.0832604, "anti_windup": "conditional"}
+
+
+def test_a_law_that_loses_the_fast_sine_on_a_rig_pays_a_lost_run():
+    rig = load_family(SOURCE_ROOT / FAMILY_FILE).corner_rigs(TuneSettings.noise_seed)[0]
+    gains = dataclasses.replace(REGISTRY["smc"].Gains(), **SMC_LOSING_1HZ)
+    task = ("smc", gains, load_model(), rig)
+    settings = TuneSettings()
+    without = rig_cost((*task, dataclasses.replace(settings, w_fast=0.0)))
+    assert without < 0.1
+    assert rig_cost((*task, settings)) - without >= 1.0
+
+
+def test_without_the_fast_run_the_nominal_cost_is_what_the_nominal_gains_file_records():
+    # The nominal tuning (w_fast 0, w_trip 0) still costs the nominal gains as when they were
+    # tuned: each law's "cost A -> B" line, B at the file's 4 decimals (mm-equivalent).
+    text = (SOURCE_ROOT / NOMINAL_GAINS_FILE).read_text()
+    line = re.compile(r"^# (\w+): cost \S+ -> (\S+) mm", re.M)
+    recorded = {m[1]: float(m[2]) for m in line.finditer(text)}
+    assert set(recorded) == set(REGISTRY)
+    settings = TuneSettings(w_fast=0.0, w_trip=0.0)
+    rig = RigParams(seed=settings.noise_seed)
+    for name, gains in load_gains(NOMINAL_GAINS_FILE).items():
+        value = rig_cost((name, gains, load_model(), rig, settings))
+        assert value * 1e3 == pytest.approx(recorded[name], abs=5e-5), name
+        with_fast = rig_cost((name, gains, load_model(), rig, TuneSettings(w_trip=0.0)))
+        assert with_fast > value, name  # the fast run is what w_fast 0 leaves out
 
 
 def test_recovery_metrics_measure_overshoot_past_reference():

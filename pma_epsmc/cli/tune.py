@@ -86,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
         pass
     lines: dict[str, str] = {}
     runs = (f"runs of {settings.duration:g} s" if rigs is None else
-            f"evaluations, each two runs on {len(rigs) + len(corners)} rigs")
+            f"evaluations, each {3 if settings.w_fast else 2} runs on "
+            f"{len(rigs) + len(corners)} rigs")
     with worker_pool(args.jobs if rigs else 1) as mapper:
         for name in names:
             t0 = time.perf_counter()
