@@ -111,6 +111,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="draw seed of the bench")
     parser.add_argument("--json", default="bench_family.json", metavar="PATH")
     parser.add_argument("--figures", default="bench_out", metavar="DIR")
+    parser.add_argument("--no-figures", action="store_true", help="no box plots (matplotlib)")
     args = parser.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     times = []
@@ -120,9 +121,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                            "--also-start", "config/gains_tuned.yaml"])
         times.append(("robust tune, budget 200, 5 laws, 8 rigs + 3 corners", wall, cpu,
                       15 * 60))
+    figures = ["--no-figures"] if args.no_figures else ["--figures", args.figures]
     wall, cpu = timed(["bench", "--family", "--samples", str(args.samples), "--seed",
-                       str(args.seed), "--json", args.json, "--figures", args.figures,
-                       "--quiet"])
+                       str(args.seed), "--json", args.json, *figures, "--quiet"])
     times.append((f"bench --family --samples {args.samples}", wall, cpu, 3 * 60))
     data = json.loads(Path(args.json).read_text())
     names = list(data["robustness"]["paper"])

@@ -235,7 +235,7 @@ def test_cost_of_a_diverged_run_is_large_and_finite():
     assert cost(bad, {"overshoot_m": 0.0}, TuneSettings()) == 1.0
 
 
-@pytest.mark.parametrize("fast_error", [math.inf, math.nan, 4.0001e-3, 0.05])
+@pytest.mark.parametrize("fast_error", [math.inf, math.nan, 5.0001e-3, 0.05])
 def test_a_fast_run_that_lost_the_reference_costs_as_a_lost_run(fast_error):
     settings = TuneSettings()
     track_m = {"mean_abs_error_m": 1e-4, "max_error_m": 2e-4, "chattering_index": 1.0}

@@ -29,8 +29,9 @@ exceeds ``fast_lost_above``; its trip counts as the other two's.  The 0.3 Hz
 reference alone let laws be tuned into losing the faster one on weak muscles
 (BENCHMARKS.md section 14); ``w_fast`` 0.05, a fifth of ``w_max``, makes the
 fast run a guard, not a goal beside the paper's reference, and
-``fast_lost_above`` 4 mm sits a fifth below the bench's 5 mm divergence bound,
-as the bench's 50 rigs reach past the tuning's.  The steady window of 3 s
+``fast_lost_above`` is the bench's divergence bound, 5 mm (4 mm, a margin for
+the bench's rigs beyond the tuning's, cost the shipped EPSMC its precision on
+the paper's reference: section 14).  The steady window of 3 s
 (from 1 s) gives the 20 s run's MaxERROR within 0.1 mm on the tuning rigs.  The
 tuning hold is shorter and earlier than the benchmark's, and the benchmark's
 loads are masses, not this force.
@@ -129,7 +130,7 @@ class TuneSettings:
         3.0, 1.0, 600.0, "length of the fast run (steady window from one period)", "s"
     )
     fast_lost_above: float = param(
-        4e-3, 1e-4, 0.05,
+        5e-3, 1e-4, 0.05,
         "the fast run's steady MaxERROR above which it costs as a lost run (1 m)", "m",
     )
     push_force: float = param(
