@@ -8,8 +8,8 @@ Issue 9, part 3, in one command: robust tuning, the robustness bench, the accept
    from config/rig_family.yaml, its 3 corners held under ``corner_cap``, with the same
    optimiser, budget, seed and cost, a trip of the oscillation supervisor included, from the
    nominal gains with each law's robust variant switched on and from the gains shipped now;
-   overwrites config/gains_tuned.yaml: the gains it writes miss the acceptance and do not
-   ship, BENCHMARKS.md section 14 says which do and how they were tuned), timed;
+   the cost has a fast run, a 1 Hz sine; overwrites config/gains_tuned.yaml: this wrote the
+   shipped gains, BENCHMARKS.md section 14), timed;
 2. ``pma-epsmc bench --family --samples 50 --seed 0 --json PATH`` (50 other rigs, five
    references, box plots), timed;
 
