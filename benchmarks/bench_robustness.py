@@ -8,8 +8,8 @@ Issue 9, part 3, in one command: robust tuning, the robustness bench, the accept
    from config/rig_family.yaml, its 3 corners held under ``corner_cap``, with the same
    optimiser, budget, seed and cost, a trip of the oscillation supervisor included, from the
    nominal gains with each law's robust variant switched on and from the gains shipped now;
-   overwrites config/gains_tuned.yaml: the gains it writes miss the acceptance and do not
-   ship, BENCHMARKS.md section 14 says which do and how they were tuned), timed;
+   the cost has a fast run, a 1 Hz sine; overwrites config/gains_tuned.yaml: this wrote the
+   shipped gains, BENCHMARKS.md section 14), timed;
 2. ``pma-epsmc bench --family --samples 50 --seed 0 --json PATH`` (50 other rigs, five
    references, box plots), timed;
 
@@ -111,6 +111,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="draw seed of the bench")
     parser.add_argument("--json", default="bench_family.json", metavar="PATH")
     parser.add_argument("--figures", default="bench_out", metavar="DIR")
+    parser.add_argument("--no-figures", action="store_true", help="no box plots (matplotlib)")
     args = parser.parse_args(argv)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     times = []
@@ -120,9 +121,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                            "--also-start", "config/gains_tuned.yaml"])
         times.append(("robust tune, budget 200, 5 laws, 8 rigs + 3 corners", wall, cpu,
                       15 * 60))
+    figures = ["--no-figures"] if args.no_figures else ["--figures", args.figures]
     wall, cpu = timed(["bench", "--family", "--samples", str(args.samples), "--seed",
-                       str(args.seed), "--json", args.json, "--figures", args.figures,
-                       "--quiet"])
+                       str(args.seed), "--json", args.json, *figures, "--quiet"])
     times.append((f"bench --family --samples {args.samples}", wall, cpu, 3 * 60))
     data = json.loads(Path(args.json).read_text())
     names = list(data["robustness"]["paper"])
