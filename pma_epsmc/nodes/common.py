@@ -181,10 +181,13 @@ def main_for(
     spinner = None
     code = 0
     try:
+        # The executor first: once a node exists a signal may come (the node is in the
+        # graph), and one that shuts the context down while rclpy builds an executor leaves
+        # a half-built one whose __del__ prints a traceback.
+        spinner = executor()
         built = factory()
         nodes = [built] if isinstance(built, Node) else list(built)
         gc.freeze()
-        spinner = executor()
         for node in nodes:
             spinner.add_node(node)
         spin_until(spinner, stop)
