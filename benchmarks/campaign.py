@@ -78,7 +78,7 @@ from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from rosharness import Graph  # noqa: E402
+from rosharness import Graph, read_steal  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
@@ -166,14 +166,6 @@ def wall() -> float:
 #: between two samples is run again [s]: three ticks of the count (booked in whole ticks,
 #: so a stop of more than 20 ms); otherwise the count rises by one tick at a time.
 RERUN_STEAL = 0.03
-
-
-def read_steal() -> tuple[float, ...]:
-    """Return each CPU's steal time so far [s] (/proc/stat: time the host ran something else)."""
-    tick = 1.0 / os.sysconf("SC_CLK_TCK")
-    with open("/proc/stat", encoding="ascii") as f:
-        return tuple(int(line.split()[8]) * tick for line in f
-                     if line.startswith("cpu") and line[3] != " ")
 
 
 class HostSteal:

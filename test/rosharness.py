@@ -15,6 +15,7 @@ shared and loaded, so no test depends on how fast anything runs.
 from __future__ import annotations
 
 import gc
+import os
 import threading
 import time
 from typing import Any, Callable, Optional
@@ -195,6 +196,14 @@ class Graph:
             values = self.diag(node)
             return values if values is not None and cond(values) else None
         return wait_for(check, what)
+
+
+def read_steal() -> tuple[float, ...]:
+    """Return each CPU's steal time so far [s] (/proc/stat: time the host ran something else)."""
+    tick = 1.0 / os.sysconf("SC_CLK_TCK")
+    with open("/proc/stat", encoding="ascii") as f:
+        return tuple(int(line.split()[8]) * tick for line in f
+                     if line.startswith("cpu") and line[3] != " ")
 
 
 def stamp_of(msg: Any) -> float:

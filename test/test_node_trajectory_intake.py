@@ -15,7 +15,7 @@ import sys
 import time
 
 import pytest
-from rosharness import Feed, Graph, wait_for
+from rosharness import Feed, Graph, read_steal, wait_for
 
 from pma_epsmc.driver.emulator import cli_process
 from pma_epsmc.nodes.recorder import Recorder
@@ -86,22 +86,38 @@ def sent_times(recorder):
     return sorted(t * 1e-9 for t in recorder.publish_ns[f"{NS}/pressure_command"])
 
 
-def test_a_96_mb_trajectory_leaves_no_command_gap_above_the_watchdog_bound(rig):
-    graph, recorder, _ = rig
+def send_and_measure(graph, recorder, n):
+    """
+    Send the message (the ``n``-th); return the longest command gap meanwhile [s].
+
+    And the most time the host took from one CPU meanwhile [s] (``steal``):
+    this VM's host stops a CPU for 100 ms now and then (BENCHMARKS.md
+    section 10), and the node on it with it, which no code of the node closes.
+    """
     sender = subprocess.Popen(
         [sys.executable, "-c", SENDER, f"{NS}/reference_trajectory", str(POSITIONS)],
         env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN)),
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert sender.stdout.readline().strip() == "ready"
-        t0 = time.time()
+        t0, steal0 = time.time(), read_steal()
         sender.stdin.write("\n")
         sender.stdin.flush()
         key = "rejected: bad trajectory: too large"
-        graph.wait_diag(NODE, lambda d: d.get(key) == "1", "the trajectory rejected")
+        graph.wait_diag(NODE, lambda d: d.get(key) == str(n), "the trajectory rejected")
         time.sleep(0.2)
+        stolen = max(b - a for a, b in zip(steal0, read_steal()))
     finally:
         sender.stdin.close()
         sender.wait(20.0)
     times = [t for t in sent_times(recorder) if t >= t0 - 0.1]
-    assert max(b - a for a, b in zip(times, times[1:])) <= BOUND
+    return max(b - a for a, b in zip(times, times[1:])), stolen
+
+
+def test_a_96_mb_trajectory_leaves_no_command_gap_above_the_watchdog_bound(rig):
+    """A gap that a stop of the host's explains (its steal covers the excess) is measured again."""
+    graph, recorder, _ = rig
+    gap, stolen = send_and_measure(graph, recorder, 1)
+    if gap > BOUND and stolen >= gap - BOUND:
+        gap, stolen = send_and_measure(graph, recorder, 2)
+    assert gap <= BOUND, f"the host took {stolen * 1e3:.0f} ms of one CPU meanwhile"
