@@ -69,3 +69,10 @@ def test_a_vent_during_a_fault_carries_the_lateness_and_one_before_it_none(tmp_p
     after = [e for e in events if e.event == "vent" and e.t > fault.t]
     assert [e.detail for e in before] == [""]  # the HELLO's vent
     assert after and all(e.detail.startswith("board late") and e.late >= 0.0 for e in after)
+
+
+def test_a_record_read_while_a_line_is_half_written_leaves_that_line_out(tmp_path):
+    path = tmp_path / "valve.csv"
+    path.write_text("1.000000,dac,1,5120.9,\n1.001000,da", encoding="utf-8")
+    events = read_record(path)
+    assert [(e.t, e.event, e.code) for e in events] == [(1.0, "dac", 1)]

@@ -611,9 +611,14 @@ class Event(NamedTuple):
 
 
 def read_record(path: Union[str, Path]) -> list[Event]:
-    """Return the events of an emulator record (``--record``), in order."""
+    """
+    Return the events of an emulator record (``--record``), in order.
+
+    A record is read while the emulator writes it: a last line without its
+    newline is still being written (a flush can end mid-line) and is left out.
+    """
     events = []
-    for line in Path(path).read_text(encoding="utf-8").splitlines():
+    for line in Path(path).read_text(encoding="utf-8").split("\n")[:-1]:
         t, event, code, pressure, detail = line.split(",", 4)
         codes = tuple(int(c) for c in code.split())
         pressures = tuple(float(p) for p in pressure.split())
