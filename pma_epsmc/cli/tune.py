@@ -56,16 +56,16 @@ def _cost_lines(text: str, names: set[str]) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     """Tune the requested controllers and write the gains file."""
-    optimiser = args.optimiser or ("nelder-mead" if args.family is None else "scipy")
     # The nominal tuning reproduces the paper-reproduction gains: no trip penalty, no fast run.
     nominal = args.family is None
+    optimiser = args.optimiser or ("nelder-mead" if nominal else "scipy")
     settings = TuneSettings(budget=args.budget, seed=args.seed, optimiser=optimiser,
                             w_trip=0.0 if nominal else TuneSettings.w_trip,
                             w_fast=0.0 if nominal else TuneSettings.w_fast)
-    out = args.out or (shipped.NOMINAL_GAINS_FILE if args.family is None else shipped.GAINS_FILE)
+    out = args.out or (shipped.NOMINAL_GAINS_FILE if nominal else shipped.GAINS_FILE)
     model = shipped.load_model(args.model)
     rig_params = RigParams.load(args.plant) if args.plant else RigParams()
-    family = (None if args.family is None else
+    family = (None if nominal else
               load_family(shipped.resolve(args.family, shipped.FAMILY_FILE),
                           rig_params if args.plant else None))
     rigs = family.draw(args.samples, settings.noise_seed) if family else None
