@@ -35,6 +35,7 @@ from pma_epsmc.driver.serial_backend import BoardTimeout
 from pma_epsmc.nodes import driver_node
 from pma_epsmc.nodes.common import spin_until
 from pma_epsmc.nodes.driver_node import DriverNode
+from pma_epsmc.nodes.outbox import gil_free_sender
 
 DOMAIN = 18
 _NAMESPACES = (f"/driver_lockstep_{os.getpid()}_{k}" for k in itertools.count())
@@ -104,7 +105,8 @@ class Rig:
     """
 
     def __init__(self, domain: int = DOMAIN, backend_cls: type = StepBackend,
-                 topics: tuple[str, ...] = ("pressure_command",), **params) -> None:
+                 topics: tuple[str, ...] = ("pressure_command",), sender=None,
+                 **params) -> None:
         self.t = 0.0
         self.backends: list[StepBackend] = []
         self._backend_cls = backend_cls
@@ -114,7 +116,7 @@ class Rig:
         values = dict(autostart=True, command_timeout=COMMAND_TIMEOUT, zero_file="", **params)
         self.driver = DriverNode(
             context=self.ctx, namespace=self.ns, backend_factory=self._backend,
-            clock=lambda: self.t,
+            clock=lambda: self.t, sender=sender,
             parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
         )
         self.probe = rclpy.create_node("probe", context=self.ctx, namespace=self.ns)
@@ -322,6 +324,53 @@ def test_a_hold_of_the_whole_process_gives_the_read_its_full_bound_again(make_ri
     time.sleep(4 * driver_node.STALL_CHECK_PERIOD)
     rig.sample()
     assert rig.error() is None
+
+
+class HeldWrites:
+    """
+    The outbox's sender, its ``joint_state`` writes held until ``release`` is set.
+
+    As Fast DDS held them for 0.3-2 s while discovery matched new endpoints at a
+    rig's start (BENCHMARKS.md section 10, run C); the rest is written at once.
+    """
+
+    def __init__(self) -> None:
+        self.release = threading.Event()
+        self.held = threading.Event()
+        self._send = gil_free_sender()
+
+    def __call__(self, publisher, data: bytes) -> None:
+        if publisher.topic_name.endswith("/joint_state"):
+            self.held.set()
+            self.release.wait(TIMEOUT)
+        self._send(publisher, data)
+
+
+def test_a_joint_state_write_held_in_the_middleware_holds_neither_sampling_nor_the_watchdog(
+        make_rig):
+    """
+    The sampling thread wrote joint_state itself: a held write held its watchdog.
+
+    (And, rclpy keeping the GIL through the write, every thread of the process.)
+    """
+    held = HeldWrites()
+    rig = make_rig(sender=held)
+    try:
+        driving(rig)
+        wait_for(held.held.is_set, "a joint_state write held")
+        rig.sample()  # sampling goes on
+        rig.t += 1.0
+        rig.command(2.5e5)  # commands are written
+        assert rig.backend.writes()[-1] == pytest.approx(SCALE.volts(2.5e5), abs=2e-3)
+        rig.sample()  # (the command wrote this period)
+        rig.t += COMMAND_TIMEOUT + 1e-3
+        rig.sample()
+        assert rig.backend.writes()[-1] == VENT_V  # the watchdog vented on time
+        assert rig.driver.counts["command_timeouts"] == 1
+    finally:
+        held.release.set()
+    wait_for(lambda: any(s.level == DiagnosticStatus.WARN for s in rig.statuses),
+             "the timeout reported once the write went out")
 
 
 def test_reset_after_a_stopped_sampling_thread_restores_the_watchdog(make_rig):

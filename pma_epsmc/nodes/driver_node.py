@@ -96,6 +96,7 @@ from pma_epsmc.nodes.common import (
     to_sec,
     Window,
 )
+from pma_epsmc.nodes.outbox import Outbox, Sender
 from pma_epsmc.nodes.params import Params
 
 NODE_NAME = "driver"
@@ -114,12 +115,15 @@ class DriverNode(LifecycleNode):
     ``backend_factory`` builds the backend from the parameters at each
     configure (default :func:`~pma_epsmc.driver.config.make_backend`);
     ``clock`` is the steady clock [s] of the watchdog and of the pacing
-    (default ``time.monotonic``).  Tests pass their own of both.
+    (default ``time.monotonic``); ``sender`` writes what the node publishes,
+    from the :class:`~pma_epsmc.nodes.outbox.Outbox`'s thread (default: rcl's
+    write with the GIL released).  Tests pass their own of all three.
     """
 
     def __init__(
         self, *, backend_factory: Callable[[DriverParams], Backend] = make_backend,
-        clock: Callable[[], float] = time.monotonic, **kwargs: Any,
+        clock: Callable[[], float] = time.monotonic, sender: Optional[Sender] = None,
+        **kwargs: Any,
     ) -> None:
         super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
         self.params = Params(self)
@@ -161,8 +165,15 @@ class DriverNode(LifecycleNode):
         self.params.start(self._check_params, self._apply_params)
 
         self._msg = JointState(name=[self.cfg.joint_name])
-        self.pub_state = self.create_lifecycle_publisher(JointState, "joint_state", SAMPLE_PUB)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", EVENT_QOS)
+        # Published from the outbox's thread: a write blocked in the middleware holds the
+        # GIL in rclpy, and with it the sampling thread (watchdog, heartbeat) if it wrote.
+        self.outbox = Outbox("driver-publish", sender)
+        self.pub_state = self.outbox.register(
+            self.create_lifecycle_publisher(JointState, "joint_state", SAMPLE_PUB), depth=1
+        )
+        self.pub_diag = self.outbox.register(
+            self.create_publisher(DiagnosticArray, "/diagnostics", EVENT_QOS), depth=16
+        )
         topics = ("pressure_command",) if self.channels == 1 else PAIR_COMMANDS
         for channel, topic in enumerate(topics):
             self.create_subscription(
@@ -176,6 +187,11 @@ class DriverNode(LifecycleNode):
         self.create_timer(STALL_CHECK_PERIOD, self._check_sampling, clock=self.steady)
         self.context.on_shutdown(self.release)  # rclpy.shutdown() in this process vents at once
         self.get_logger().info(f"driver on backend {self.cfg.backend}")
+        if not self.outbox.gil_free:
+            self.get_logger().warning(
+                "librcl not found loaded: publishing holds the GIL, and a blocked write "
+                "holds the sampling thread with it"
+            )
         if self.cfg.autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
             self.trigger_activate()
 
@@ -228,6 +244,7 @@ class DriverNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Vent and release the hardware before the node goes (SIGINT, SIGTERM, exit)."""
         self.release()
+        self.outbox.close(OUTBOX_CLOSE)
         super().destroy_node()
 
     # --- backend ------------------------------------------------------------------------
@@ -430,7 +447,7 @@ class DriverNode(LifecycleNode):
                 msg = self._msg
                 msg.header.stamp = self.get_clock().now().to_msg()
                 msg.position = [self.cfg.joint.measure(self.position)]
-                self.pub_state.publish(msg)
+                self.outbox.publish(self.pub_state, msg)
             if not self._written or self._pending:
                 self._drive(now)
             self._written = self._pending = False
@@ -616,14 +633,17 @@ class DriverNode(LifecycleNode):
                     values[f"valve_v_{side}"] = f"{chain.volts:.4f}"
                     values[f"pressure_written_{side}_pa"] = f"{chain.pressure:.0f}"
             values.update({k: str(v) for k, v in sorted(self.counts.items())})
+            values["publish_dropped"] = str(self.outbox.dropped)
+            values["publish_failed"] = str(self.outbox.failed)
             if backend is not None:
                 values.update({f"{backend.name}.{k}": str(v) for k, v in backend.status().items()})
             fault = sup.fault
         message = f"vented: {reason}" if reason else "driving the valve"
         if fault:
             message = f"vented: {fault}"
-        self.pub_diag.publish(
-            diagnostics(self, "driver", _LEVEL[mode], message, self.cfg.joint_name, values)
+        self.outbox.publish(
+            self.pub_diag,
+            diagnostics(self, "driver", _LEVEL[mode], message, self.cfg.joint_name, values),
         )
 
 
@@ -634,6 +654,9 @@ STALL_HELD = 3 * STALL_CHECK_PERIOD
 #: The least time a read may take before sampling counts as stalled [s] (a VM's host
 #: stops a CPU for 100 ms now and then: BENCHMARKS.md section 10).
 STALL_FLOOR = 0.5
+
+#: How long destroying the node waits for the outbox to write what is queued [s].
+OUTBOX_CLOSE = 0.5
 
 #: Between two samples, commands are written at most this fraction of ``period`` apart.
 MIN_WRITE_INTERVAL = 0.5

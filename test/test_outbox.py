@@ -1,0 +1,146 @@
+"""
+The outbox: publishing from a thread of its own, so that a blocked write holds no caller.
+
+The queueing logic runs against a sender the test controls (it records, blocks
+or fails); the default sender, rcl's write with the GIL released, against real
+DDS on this module's domain.
+"""
+
+import threading
+import time
+
+import pytest
+import rclpy
+from rosharness import TIMEOUT, wait_for
+from std_msgs.msg import Float64, String
+
+from pma_epsmc.nodes.outbox import gil_free_sender, Outbox
+
+DOMAIN = 27
+
+
+class Sender:
+    """Records (publisher, message) in the order written; blocks while ``gate`` is clear."""
+
+    def __init__(self, blocked: bool = False) -> None:
+        self.gate = threading.Event()
+        if not blocked:
+            self.gate.set()
+        self.waiting = threading.Event()  # a write is waiting at the gate
+        self.sent: list[tuple[str, object]] = []
+
+    def __call__(self, publisher: str, data: bytes) -> None:
+        self.waiting.set()
+        assert self.gate.wait(TIMEOUT)
+        kind = Float64 if publisher.startswith("f") else String
+        self.sent.append((publisher, rclpy.serialization.deserialize_message(data, kind)))
+
+
+@pytest.fixture
+def outbox():
+    boxes = []
+
+    def make(send, **depths):
+        box = Outbox("test-outbox", send)
+        for name, depth in depths.items():
+            box.register(name, depth)
+        boxes.append(box)
+        return box
+
+    yield make
+    for box in boxes:
+        box.close()
+
+
+def test_messages_go_out_in_the_order_queued_across_publishers(outbox):
+    send = Sender(blocked=True)
+    box = outbox(send, f=8, s=8)
+    for k in range(3):
+        box.publish("f", Float64(data=float(k)))
+        box.publish("s", String(data=str(k)))
+    send.gate.set()
+    wait_for(lambda: len(send.sent) == 6, "six writes")
+    assert [(p, getattr(m, "data")) for p, m in send.sent] == [
+        ("f", 0.0), ("s", "0"), ("f", 1.0), ("s", "1"), ("f", 2.0), ("s", "2")]
+
+
+def test_publish_returns_while_a_write_is_blocked_and_a_full_queue_drops_its_oldest(outbox):
+    send = Sender(blocked=True)
+    box = outbox(send, f=2)
+    box.publish("f", Float64(data=0.0))
+    wait_for(send.waiting.is_set, "the first write blocked")
+    for k in range(1, 6):  # each returns although the write before is held
+        box.publish("f", Float64(data=float(k)))
+    assert box.dropped == 3 and box.pending() == 2
+    send.gate.set()
+    wait_for(lambda: len(send.sent) == 3, "three writes")
+    assert [m.data for _, m in send.sent] == [0.0, 4.0, 5.0]
+
+
+def test_a_full_queue_drops_only_its_own_messages(outbox):
+    send = Sender(blocked=True)
+    box = outbox(send, f=1, s=4)
+    box.publish("f", Float64(data=0.0))
+    wait_for(send.waiting.is_set, "the first write blocked")
+    box.publish("s", String(data="fault"))
+    for k in range(1, 10):
+        box.publish("f", Float64(data=float(k)))
+    send.gate.set()
+    wait_for(lambda: len(send.sent) == 3, "three writes")
+    assert [m.data for _, m in send.sent] == [0.0, "fault", 9.0]
+
+
+def test_a_failed_write_is_counted_with_its_error_and_the_next_goes_out(outbox):
+    sent = []
+
+    def send(publisher, data):
+        if not sent:
+            sent.append(None)
+            raise RuntimeError("publisher destroyed")
+        sent.append(data)
+
+    box = outbox(send, f=4)
+    box.publish("f", Float64(data=1.0))
+    box.publish("f", Float64(data=2.0))
+    wait_for(lambda: len(sent) == 2, "the second write")
+    assert box.failed == 1 and "publisher destroyed" in box.error
+
+
+def test_close_writes_what_is_queued_and_later_messages_are_dropped(outbox):
+    send = Sender(blocked=True)
+    box = outbox(send, f=4)
+    for k in range(3):
+        box.publish("f", Float64(data=float(k)))
+    threading.Timer(0.05, send.gate.set).start()
+    box.close(timeout=TIMEOUT)
+    box.publish("f", Float64(data=9.0))
+    time.sleep(0.05)
+    assert [m.data for _, m in send.sent] == [0.0, 1.0, 2.0]
+
+
+def test_a_depth_below_one_is_refused():
+    box = Outbox("test-outbox", Sender())
+    with pytest.raises(ValueError, match="depth"):
+        box.register("f", 0)
+    box.close()
+
+
+def test_an_unregistered_publisher_is_a_key_error(outbox):
+    box = outbox(Sender())
+    with pytest.raises(KeyError):
+        box.publish("f", Float64(data=0.0))
+
+
+def test_the_default_sender_delivers_over_dds_as_rclpys_publish_does(graph):
+    """The write of rcl, called through ctypes (which releases the GIL), reaches a subscriber."""
+    assert gil_free_sender() is not None  # librcl is loaded with rclpy
+    box = Outbox("test-outbox")
+    assert box.gil_free
+    pub = box.register(graph.publisher(Float64, "outbox_topic"), 4)
+    got = graph.collect(Float64, "outbox_topic")
+    graph.wait_matched(pub, "the probe's subscription")
+    for k in range(5):
+        box.publish(pub, Float64(data=float(k)))
+        wait_for(lambda: len(got) > k, f"message {k}")
+    box.close()
+    assert [m.data for m in got] == [0.0, 1.0, 2.0, 3.0, 4.0] and box.failed == 0
