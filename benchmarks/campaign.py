@@ -623,6 +623,8 @@ class Rig:
         self.graph = campaign.graph
         self.key = kind.rig_key
         self.dirty = False
+        #: The kind that ran on this rig last (None: none yet).
+        self.last_kind: Optional[str] = None
         self.ns = f"{NS}{os.getpid()}_{campaign.rigs}"
         self.log_dir = campaign.log_dir / self.ns.strip("/")
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -2324,8 +2326,12 @@ def attempt(campaign: Campaign, kind: Kind) -> Trial:
             spoilt = f"rig did not start: {exc}"
         if not spoilt:
             break
-        # A fault before the injection (a stall of this machine) is not the kind's outcome.
-        trial.note(f"rig restarted before the kind: {spoilt[:200]}")
+        # A fault before the injection (left by the kind before: the oscillation supervisor
+        # tripping on its input after its window; a stall of this machine) is not this
+        # kind's outcome.
+        after = getattr(campaign.rig, "last_kind", None)
+        trial.note(f"rig restarted before the kind: {spoilt[:200]} "
+                   f"({f'after {after}' if after else 'the rig just started'})")
         if campaign.rig is not None:
             campaign.rig.dirty = True
     else:
@@ -2333,6 +2339,7 @@ def attempt(campaign: Campaign, kind: Kind) -> Trial:
         trial.outcome, trial.failures = "not tried", [trial.error]
         return trial
     rig.begin(trial)
+    rig.last_kind = kind.name
     try:
         kind.run(rig, trial)
         trial.tried = True

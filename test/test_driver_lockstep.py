@@ -315,6 +315,22 @@ def test_a_read_blocked_in_the_device_is_a_fault_that_the_executor_vents_and_rep
     assert latched(rig, "sampling stalled")
 
 
+def test_reset_refuses_to_reopen_while_the_blocked_read_holds_the_old_thread(
+        make_rig, monkeypatch):
+    """A second sampling thread on the same device would race the blocked one for it."""
+    monkeypatch.setattr(driver_node, "RELEASE_JOIN", 0.2)
+    rig = make_rig(backend_cls=StallingBackend)
+    driving(rig)
+    rig.sample()
+    advance_until_faulted(rig)
+    refused = rig.reset()
+    assert not refused.success and "still blocked in a read" in refused.message
+    assert len(rig.backends) == 1  # nothing was opened
+    rig.backends[0].feed(REST_V)  # the read returns: the old thread sees the stop and ends
+    wait_for(lambda: rig.reset().success, "~/reset reopening once the old thread ended")
+    assert len(rig.backends) == 2
+
+
 def test_a_hold_of_the_whole_process_gives_the_read_its_full_bound_again(make_rig):
     """A stopped host (the clock jumps, no check ran): its backlog is read, no fault."""
     rig = make_rig(backend_cls=StallingBackend)

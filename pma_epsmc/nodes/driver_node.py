@@ -291,7 +291,7 @@ class DriverNode(LifecycleNode):
         self._stop.set()
         thread, self._thread = self._thread, None
         if thread is not None and thread is not threading.current_thread():
-            thread.join(5.0)
+            thread.join(RELEASE_JOIN)
             if thread.is_alive():
                 self._blocked = thread
         with self._lock:
@@ -654,6 +654,10 @@ STALL_HELD = 3 * STALL_CHECK_PERIOD
 #: The least time a read may take before sampling counts as stalled [s] (a VM's host
 #: stops a CPU for 100 ms now and then: BENCHMARKS.md section 10).
 STALL_FLOOR = 0.5
+
+#: How long releasing the backend waits for the sampling thread to end [s]; one still in
+#: a read then is left (``~/reset`` refuses to reopen while it lives).
+RELEASE_JOIN = 5.0
 
 #: How long destroying the node waits for the outbox to write what is queued [s].
 OUTBOX_CLOSE = 0.5
