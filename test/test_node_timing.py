@@ -6,12 +6,14 @@ Timing on wall time over DDS: sample stamps, delayed set-points, the garbage col
 - The controller extrapolates a streamed set-point from the time it was
   taken (its ``time_from_start``), not from when it arrived.
 - A node run by ``main_for`` freezes what start-up allocated out of the
-  garbage collector's view.
+  garbage collector's view, and runs with a 1 ns timer slack.
 
 Domains 60 and 61 of this test file.
 """
 
+import ctypes
 import gc
+import threading
 import time
 
 from builtin_interfaces.msg import Duration
@@ -22,7 +24,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from pma_epsmc.control.trajectory import StreamClock
-from pma_epsmc.nodes.common import from_sec, main_for
+from pma_epsmc.nodes.common import from_sec, main_for, PR_SET_TIMERSLACK
 from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 from pma_epsmc.nodes.sim_node import SimNode, TRUE_FIELDS
 
@@ -89,22 +91,56 @@ def test_stream_clock_takes_the_arrival_of_an_untimed_or_restarted_source() -> N
     assert clock.place(12.0, 1.0) == 12.0  # restarted
 
 
-def test_node_main_freezes_start_up_objects_out_of_the_collector(monkeypatch) -> None:
-    """By the first callback, the objects of start-up are frozen (``gc.get_freeze_count``)."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", "61")
-    frozen: list[int] = []
-
+def run_main_once(once) -> None:
+    """Run a node through ``main_for`` whose first timer callback calls ``once``, then stops."""
     class Probe(Node):
         def __init__(self) -> None:
-            super().__init__("freeze_probe")
+            super().__init__("main_probe")
             self.create_timer(0.01, self._once)
 
         def _once(self) -> None:
-            frozen.append(gc.get_freeze_count())
+            once()
             self.context.try_shutdown()
 
     try:
         assert main_for(Probe, []) == 0
     finally:
         gc.unfreeze()
+
+
+def test_node_main_freezes_start_up_objects_out_of_the_collector(monkeypatch) -> None:
+    """By the first callback, the objects of start-up are frozen (``gc.get_freeze_count``)."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", "61")
+    frozen: list[int] = []
+    run_main_once(lambda: frozen.append(gc.get_freeze_count()))
     assert frozen and frozen[0] > 1000
+
+
+#: ``prctl`` option of Linux: return the calling thread's timer slack [ns].
+PR_GET_TIMERSLACK = 30
+
+
+def timer_slack() -> int:
+    """Return the calling thread's timer slack [ns]."""
+    return ctypes.CDLL(None).prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+
+
+def test_node_main_runs_with_a_1_ns_timer_slack_that_later_threads_inherit(monkeypatch) -> None:
+    """Linux's default slack (50 us) lets each timed wait of the loop end that much late."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", "61")
+    before = timer_slack()
+    prctl = ctypes.CDLL(None).prctl
+    prctl(PR_SET_TIMERSLACK, 50_000, 0, 0, 0)  # Linux's default (a main_for before set 1)
+    seen: list[int] = []
+
+    def once() -> None:
+        seen.append(timer_slack())
+        thread = threading.Thread(target=lambda: seen.append(timer_slack()))
+        thread.start()
+        thread.join()
+
+    try:
+        run_main_once(once)
+    finally:
+        prctl(PR_SET_TIMERSLACK, before, 0, 0, 0)
+    assert seen == [1, 1]
