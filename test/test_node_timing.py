@@ -13,6 +13,7 @@ Domains 60 and 61 of this test file.
 
 import ctypes
 import gc
+import sys
 import threading
 import time
 
@@ -125,6 +126,7 @@ def timer_slack() -> int:
     return ctypes.CDLL(None).prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="timer slack is Linux's")
 def test_node_main_runs_with_a_1_ns_timer_slack_that_later_threads_inherit(monkeypatch) -> None:
     """Linux's default slack (50 us) lets each timed wait of the loop end that much late."""
     monkeypatch.setenv("ROS_DOMAIN_ID", "61")

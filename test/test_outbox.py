@@ -6,6 +6,7 @@ or fails); the default sender, rcl's write with the GIL released, against real
 DDS on this module's domain.
 """
 
+import ctypes
 import threading
 import time
 
@@ -20,7 +21,11 @@ DOMAIN = 27
 
 
 class Sender:
-    """Records (publisher, message) in the order written; blocks while ``gate`` is clear."""
+    """
+    Records (publisher, message) in the order written; blocks while ``gate`` is clear.
+
+    Publishers are names: "s" publishes String, any other Float64.
+    """
 
     def __init__(self, blocked: bool = False) -> None:
         self.gate = threading.Event()
@@ -29,10 +34,10 @@ class Sender:
         self.waiting = threading.Event()  # a write is waiting at the gate
         self.sent: list[tuple[str, object]] = []
 
-    def __call__(self, publisher: str, data: bytes) -> None:
+    def __call__(self, publisher, data: bytes) -> None:
         self.waiting.set()
         assert self.gate.wait(TIMEOUT)
-        kind = Float64 if publisher.startswith("f") else String
+        kind = String if publisher == "s" else Float64
         self.sent.append((publisher, rclpy.serialization.deserialize_message(data, kind)))
 
 
@@ -112,10 +117,42 @@ def test_close_writes_what_is_queued_and_later_messages_are_dropped(outbox):
     for k in range(3):
         box.publish("f", Float64(data=float(k)))
     threading.Timer(0.05, send.gate.set).start()
-    box.close(timeout=TIMEOUT)
+    assert box.close(timeout=TIMEOUT)  # the thread ended
     box.publish("f", Float64(data=9.0))
-    time.sleep(0.05)
+    assert box.pending() == 0
     assert [m.data for _, m in send.sent] == [0.0, 1.0, 2.0]
+
+
+def test_close_says_so_while_a_write_is_still_blocked(outbox):
+    send = Sender(blocked=True)
+    box = outbox(send, f=4)
+    box.publish("f", Float64(data=0.0))
+    wait_for(send.waiting.is_set, "the write blocked")
+    assert not box.close(timeout=0.05)
+    send.gate.set()
+
+
+class Managed:
+    """A lifecycle publisher's stand-in: ``is_activated`` as rclpy's LifecyclePublisher."""
+
+    def __init__(self) -> None:
+        self.is_activated = True
+
+
+def test_a_message_of_a_publisher_deactivated_before_its_turn_is_dropped(outbox):
+    send = Sender(blocked=True)
+    managed = Managed()
+    box = outbox(send, f=4)
+    box.register(managed, 4)
+    box.publish("f", Float64(data=0.0))
+    wait_for(send.waiting.is_set, "the first write blocked")
+    box.publish(managed, Float64(data=1.0))
+    box.publish("f", Float64(data=2.0))
+    managed.is_activated = False  # deactivated while its message waited
+    send.gate.set()
+    wait_for(lambda: box.pending() == 0 and len(send.sent) == 2, "the queue written")
+    time.sleep(0.05)
+    assert [m.data for _, m in send.sent] == [0.0, 2.0]
 
 
 def test_a_depth_below_one_is_refused():
@@ -133,7 +170,9 @@ def test_an_unregistered_publisher_is_a_key_error(outbox):
 
 def test_the_default_sender_delivers_over_dds_as_rclpys_publish_does(graph):
     """The write of rcl, called through ctypes (which releases the GIL), reaches a subscriber."""
-    assert gil_free_sender() is not None  # librcl is loaded with rclpy
+    send = gil_free_sender()
+    assert send is not None  # librcl is loaded with rclpy
+    assert not isinstance(send.library, ctypes.PyDLL)  # a PyDLL's calls keep the GIL
     box = Outbox("test-outbox")
     assert box.gil_free
     pub = box.register(graph.publisher(Float64, "outbox_topic"), 4)

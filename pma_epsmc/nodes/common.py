@@ -154,10 +154,12 @@ def tighten_timer_slack() -> bool:
     late, 50 us by default, to batch wake-ups; on a 1 kHz loop that is 5 %
     of a period added to every timer's lag.  Threads created afterwards
     (rclpy's and the middleware's) inherit the value.  The real-time classes
-    ignore slack; elsewhere (no ``prctl``) nothing is changed.
+    ignore slack; off Linux nothing is changed.
     """
+    if not sys.platform.startswith("linux"):
+        return False
     try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
+        prctl = ctypes.CDLL(None).prctl
     except (OSError, AttributeError):
         return False
     prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,

@@ -244,7 +244,11 @@ class DriverNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Vent and release the hardware before the node goes (SIGINT, SIGTERM, exit)."""
         self.release()
-        self.outbox.close(OUTBOX_CLOSE)
+        if not self.outbox.close(OUTBOX_CLOSE):
+            self.get_logger().warning(
+                f"a publish still blocked in the middleware after {OUTBOX_CLOSE:.0f} s "
+                "(the valve is vented)"
+            )
         super().destroy_node()
 
     # --- backend ------------------------------------------------------------------------
@@ -274,14 +278,14 @@ class DriverNode(LifecycleNode):
                             for _ in range(self.channels)]
             self._sensor = SensorChain(cfg.sensor, cfg.checks)
             self.sup.opened()
+        self.get_logger().info(  # before sampling starts: a log's /rosout write holds the GIL
+            f"{backend.name} open; valve DAC step {backend.dac.lsb * 1e3:.3f} mV, "
+            f"{'hardware' if backend.paced else 'timer'}-paced"
+        )
         self._stop.clear()
         self._t_sample = self._t_read = None
         self._thread = threading.Thread(target=self._loop, name="driver-sampling", daemon=True)
         self._thread.start()
-        self.get_logger().info(
-            f"{backend.name} open; valve DAC step {backend.dac.lsb * 1e3:.3f} mV, "
-            f"{'hardware' if backend.paced else 'timer'}-paced"
-        )
 
     def release(self) -> None:
         """Vent, stop sampling and close the backend (idempotent)."""
@@ -488,10 +492,6 @@ class DriverNode(LifecycleNode):
         if not self._sampling():  # no watchdog: never write (the loop's own failure vents)
             return
         mode, timed_out = self.sup.check(now)
-        if timed_out:
-            self.get_logger().warning(
-                f"no pressure_command for {self.cfg.command_timeout * 1e3:.0f} ms: vented"
-            )
         if mode == SafetyMode.RUNNING:
             volts = [v.command(p, now) for v, p in zip(self._valves, self.sup.commands)]
         else:
@@ -503,6 +503,10 @@ class DriverNode(LifecycleNode):
                 self._backend.write_valve_voltages(volts)
         except BackendError as exc:
             self._backend_error(exc)
+        if timed_out:  # logged after the vent: the log's /rosout write holds the GIL
+            self.get_logger().warning(
+                f"no pressure_command for {self.cfg.command_timeout * 1e3:.0f} ms: vented"
+            )
 
     # --- inputs -------------------------------------------------------------------------
 
@@ -659,8 +663,9 @@ STALL_FLOOR = 0.5
 #: a read then is left (``~/reset`` refuses to reopen while it lives).
 RELEASE_JOIN = 5.0
 
-#: How long destroying the node waits for the outbox to write what is queued [s].
-OUTBOX_CLOSE = 0.5
+#: How long destroying the node waits for the outbox to write what is queued [s]: longer
+#: than the 0.3-2 s writes held at a rig's start (BENCHMARKS.md section 10).
+OUTBOX_CLOSE = 3.0
 
 #: Between two samples, commands are written at most this fraction of ``period`` apart.
 MIN_WRITE_INTERVAL = 0.5

@@ -17,7 +17,9 @@ middleware, and the process's other threads run on.
 
 Each publisher has a queue of its own, of the depth it was registered with;
 beyond it the oldest message is dropped (counted: :attr:`Outbox.dropped`).
-Messages go out in the order they were queued, across publishers.  Where
+Messages go out in the order they were queued, across publishers; one for a
+lifecycle publisher that is not activated when its turn comes is dropped, as
+rclpy's own ``publish`` would.  Where
 ``librcl`` cannot be found loaded in the process, the thread publishes with
 rclpy's own ``publish`` (the GIL held again: :attr:`Outbox.gil_free` is false).
 """
@@ -86,6 +88,7 @@ def gil_free_sender() -> Optional[Sender]:
             reset_error()
             raise RuntimeError(f"rcl_publish_serialized_message returned {ret}: {reason}")
 
+    send.library = rcl  # type: ignore[attr-defined]  # (a CDLL: its calls release the GIL)
     return send
 
 
@@ -144,13 +147,18 @@ class Outbox:
         with self._ready:
             return sum(len(q) for q in self._queues.values())
 
-    def close(self, timeout: float = 1.0) -> None:
-        """Write what is queued (for up to ``timeout`` s), then stop; drop later messages."""
+    def close(self, timeout: float = 1.0) -> bool:
+        """
+        Write what is queued (for up to ``timeout`` s), then stop; drop later messages.
+
+        Return whether the thread ended (False: a write is still blocked).
+        """
         with self._ready:
             self._closing = True
             self._ready.notify()
         if self._thread is not threading.current_thread():
             self._thread.join(timeout)
+        return not self._thread.is_alive()
 
     def _next(self) -> Optional[tuple[Publisher, bytes]]:
         """Wait for the oldest queued message; None once closing and nothing is left."""
@@ -166,6 +174,8 @@ class Outbox:
 
     def _run(self) -> None:
         while (item := self._next()) is not None:
+            if not getattr(item[0], "is_activated", True):
+                continue  # a lifecycle publisher deactivated since: as rclpy's publish does
             try:
                 self._send(*item)
             except Exception as exc:  # a destroyed publisher, a shut-down context: count it
