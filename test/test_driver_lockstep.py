@@ -368,6 +368,8 @@ def test_a_joint_state_write_held_in_the_middleware_holds_neither_sampling_nor_t
     The sampling thread wrote joint_state itself: a held write held its watchdog.
 
     (And, rclpy keeping the GIL through the write, every thread of the process.)
+    Nor does it hold the report on ``/diagnostics`` (a campaign run: a fault
+    reported 1.97 s late, behind a joint_state write held at a rig's start).
     """
     held = HeldWrites()
     rig = make_rig(sender=held)
@@ -383,10 +385,12 @@ def test_a_joint_state_write_held_in_the_middleware_holds_neither_sampling_nor_t
         rig.sample()
         assert rig.backend.writes()[-1] == VENT_V  # the watchdog vented on time
         assert rig.driver.counts["command_timeouts"] == 1
+        # and reported it, the joint_state write still held
+        wait_for(lambda: any(s.level == DiagnosticStatus.WARN for s in rig.statuses),
+                 "the timeout reported")
+        assert not held.release.is_set()
     finally:
         held.release.set()
-    wait_for(lambda: any(s.level == DiagnosticStatus.WARN for s in rig.statuses),
-             "the timeout reported once the write went out")
 
 
 def test_reset_after_a_stopped_sampling_thread_restores_the_watchdog(make_rig):

@@ -116,8 +116,8 @@ class DriverNode(LifecycleNode):
     configure (default :func:`~pma_epsmc.driver.config.make_backend`);
     ``clock`` is the steady clock [s] of the watchdog and of the pacing
     (default ``time.monotonic``); ``sender`` writes what the node publishes,
-    from the :class:`~pma_epsmc.nodes.outbox.Outbox`'s thread (default: rcl's
-    write with the GIL released).  Tests pass their own of all three.
+    from the threads of its two :class:`~pma_epsmc.nodes.outbox.Outbox` (default:
+    rcl's write with the GIL released).  Tests pass their own of all three.
     """
 
     def __init__(
@@ -165,10 +165,13 @@ class DriverNode(LifecycleNode):
         self.params.start(self._check_params, self._apply_params)
 
         self._msg = JointState(name=[self.cfg.joint_name])
-        # Published from the outbox's thread: a write blocked in the middleware holds the
-        # GIL in rclpy, and with it the sampling thread (watchdog, heartbeat) if it wrote.
-        self.outbox = Outbox("driver-publish", sender)
-        self.pub_state = self.outbox.register(
+        # Published from outbox threads: a write blocked in the middleware holds the GIL
+        # in rclpy, and with it the sampling thread (watchdog, heartbeat) if it wrote.  One
+        # thread per topic: a joint_state write held while a new reader is matched (a
+        # rig's start) must not hold a fault's report behind it.
+        self.outbox_state = Outbox("driver-joint-state", sender)
+        self.outbox = Outbox("driver-diagnostics", sender)
+        self.pub_state = self.outbox_state.register(
             self.create_lifecycle_publisher(JointState, "joint_state", SAMPLE_PUB), depth=1
         )
         self.pub_diag = self.outbox.register(
@@ -244,7 +247,8 @@ class DriverNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Vent and release the hardware before the node goes (SIGINT, SIGTERM, exit)."""
         self.release()
-        if not self.outbox.close(OUTBOX_CLOSE):
+        closed = [box.close(OUTBOX_CLOSE) for box in (self.outbox_state, self.outbox)]
+        if not all(closed):
             self.get_logger().warning(
                 f"a publish still blocked in the middleware after {OUTBOX_CLOSE:.0f} s "
                 "(the valve is vented)"
@@ -451,7 +455,7 @@ class DriverNode(LifecycleNode):
                 msg = self._msg
                 msg.header.stamp = self.get_clock().now().to_msg()
                 msg.position = [self.cfg.joint.measure(self.position)]
-                self.outbox.publish(self.pub_state, msg)
+                self.outbox_state.publish(self.pub_state, msg)
             if not self._written or self._pending:
                 self._drive(now)
             self._written = self._pending = False
@@ -637,8 +641,9 @@ class DriverNode(LifecycleNode):
                     values[f"valve_v_{side}"] = f"{chain.volts:.4f}"
                     values[f"pressure_written_{side}_pa"] = f"{chain.pressure:.0f}"
             values.update({k: str(v) for k, v in sorted(self.counts.items())})
-            values["publish_dropped"] = str(self.outbox.dropped)
-            values["publish_failed"] = str(self.outbox.failed)
+            boxes = (self.outbox_state, self.outbox)
+            values["publish_dropped"] = str(sum(box.dropped for box in boxes))
+            values["publish_failed"] = str(sum(box.failed for box in boxes))
             if backend is not None:
                 values.update({f"{backend.name}.{k}": str(v) for k, v in backend.status().items()})
             fault = sup.fault
