@@ -6,15 +6,12 @@ Timing on wall time over DDS: sample stamps, delayed set-points, the garbage col
 - The controller extrapolates a streamed set-point from the time it was
   taken (its ``time_from_start``), not from when it arrived.
 - A node run by ``main_for`` freezes what start-up allocated out of the
-  garbage collector's view, and runs with a 1 ns timer slack.
+  garbage collector's view.
 
 Domains 60 and 61 of this test file.
 """
 
-import ctypes
 import gc
-import sys
-import threading
 import time
 
 from builtin_interfaces.msg import Duration
@@ -25,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from pma_epsmc.control.trajectory import StreamClock
-from pma_epsmc.nodes.common import from_sec, main_for, PR_SET_TIMERSLACK
+from pma_epsmc.nodes.common import from_sec, main_for
 from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
 from pma_epsmc.nodes.sim_node import SimNode, TRUE_FIELDS
 
@@ -115,34 +112,3 @@ def test_node_main_freezes_start_up_objects_out_of_the_collector(monkeypatch) ->
     frozen: list[int] = []
     run_main_once(lambda: frozen.append(gc.get_freeze_count()))
     assert frozen and frozen[0] > 1000
-
-
-#: ``prctl`` option of Linux: return the calling thread's timer slack [ns].
-PR_GET_TIMERSLACK = 30
-
-
-def timer_slack() -> int:
-    """Return the calling thread's timer slack [ns]."""
-    return ctypes.CDLL(None).prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="timer slack is Linux's")
-def test_node_main_runs_with_a_1_ns_timer_slack_that_later_threads_inherit(monkeypatch) -> None:
-    """Linux's default slack (50 us) lets each timed wait of the loop end that much late."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", "61")
-    before = timer_slack()
-    prctl = ctypes.CDLL(None).prctl
-    prctl(PR_SET_TIMERSLACK, 50_000, 0, 0, 0)  # Linux's default (a main_for before set 1)
-    seen: list[int] = []
-
-    def once() -> None:
-        seen.append(timer_slack())
-        thread = threading.Thread(target=lambda: seen.append(timer_slack()))
-        thread.start()
-        thread.join()
-
-    try:
-        run_main_once(once)
-    finally:
-        prctl(PR_SET_TIMERSLACK, before, 0, 0, 0)
-    assert seen == [1, 1]

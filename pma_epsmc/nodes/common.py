@@ -16,7 +16,6 @@ QoS (see docs/ros-interface.md):
 from __future__ import annotations
 
 import collections
-import ctypes
 import gc
 import signal
 import sys
@@ -141,33 +140,6 @@ def spin_until(executor, stop: threading.Event,
         executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE)
 
 
-#: ``prctl`` option of Linux: the calling thread's timer slack [ns].
-PR_SET_TIMERSLACK = 29
-
-
-def tighten_timer_slack() -> bool:
-    """
-    Set this thread's timer slack to 1 ns (Linux); return whether it was set.
-
-    Linux lets a timed wait of a thread on the default scheduler (a sleep,
-    a futex or epoll timeout: the executor's timers) end up to its slack
-    late, 50 us by default, to batch wake-ups; on a 1 kHz loop that is 5 %
-    of a period added to every timer's lag.  Threads created afterwards
-    (rclpy's and the middleware's) inherit the value.  The real-time classes
-    ignore slack; off Linux nothing is changed.
-    """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        prctl = ctypes.CDLL(None).prctl
-    except (OSError, AttributeError):
-        return False
-    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,
-                      ctypes.c_ulong]
-    prctl.restype = ctypes.c_int
-    return prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
-
-
 def _ignore(*_: Any) -> None:
     """Python signal handler that does nothing (rclpy's own handler does the work)."""
 
@@ -204,7 +176,6 @@ def main_for(
         previous = {sig: signal.signal(sig, lambda *_: stop.set())
                     for sig in (signal.SIGINT, signal.SIGTERM)}
     options = SignalHandlerOptions.ALL if shutdown_on_signal else SignalHandlerOptions.NO
-    tighten_timer_slack()  # before rclpy and the middleware start their threads
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=options)
     nodes: list[Node] = []
     spinner = None
