@@ -89,26 +89,22 @@ def test_stream_clock_takes_the_arrival_of_an_untimed_or_restarted_source() -> N
     assert clock.place(12.0, 1.0) == 12.0  # restarted
 
 
-def run_main_once(once) -> None:
-    """Run a node through ``main_for`` whose first timer callback calls ``once``, then stops."""
+def test_node_main_freezes_start_up_objects_out_of_the_collector(monkeypatch) -> None:
+    """By the first callback, the objects of start-up are frozen (``gc.get_freeze_count``)."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", "61")
+    frozen: list[int] = []
+
     class Probe(Node):
         def __init__(self) -> None:
-            super().__init__("main_probe")
+            super().__init__("freeze_probe")
             self.create_timer(0.01, self._once)
 
         def _once(self) -> None:
-            once()
+            frozen.append(gc.get_freeze_count())
             self.context.try_shutdown()
 
     try:
         assert main_for(Probe, []) == 0
     finally:
         gc.unfreeze()
-
-
-def test_node_main_freezes_start_up_objects_out_of_the_collector(monkeypatch) -> None:
-    """By the first callback, the objects of start-up are frozen (``gc.get_freeze_count``)."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", "61")
-    frozen: list[int] = []
-    run_main_once(lambda: frozen.append(gc.get_freeze_count()))
     assert frozen and frozen[0] > 1000

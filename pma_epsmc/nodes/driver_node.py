@@ -116,8 +116,8 @@ class DriverNode(LifecycleNode):
     configure (default :func:`~pma_epsmc.driver.config.make_backend`);
     ``clock`` is the steady clock [s] of the watchdog and of the pacing
     (default ``time.monotonic``); ``sender`` writes what the node publishes,
-    from the threads of its two :class:`~pma_epsmc.nodes.outbox.Outbox` (default:
-    rcl's write with the GIL released).  Tests pass their own of all three.
+    from the thread of each topic's :class:`~pma_epsmc.nodes.outbox.Outbox`
+    (default: rcl's write with the GIL released).  Tests pass their own of all three.
     """
 
     def __init__(
@@ -165,17 +165,15 @@ class DriverNode(LifecycleNode):
         self.params.start(self._check_params, self._apply_params)
 
         self._msg = JointState(name=[self.cfg.joint_name])
-        # Published from outbox threads: a write blocked in the middleware holds the GIL
-        # in rclpy, and with it the sampling thread (watchdog, heartbeat) if it wrote.  One
-        # thread per topic: a joint_state write held while a new reader is matched (a
-        # rig's start) must not hold a fault's report behind it.
-        self.outbox_state = Outbox("driver-joint-state", sender)
-        self.outbox = Outbox("driver-diagnostics", sender)
-        self.pub_state = self.outbox_state.register(
-            self.create_lifecycle_publisher(JointState, "joint_state", SAMPLE_PUB), depth=1
+        # Published from an outbox thread per topic: a write blocked in the middleware holds
+        # the GIL in rclpy, and with it the sampling thread (watchdog, heartbeat) if it wrote.
+        self.pub_state = Outbox(
+            self.create_lifecycle_publisher(JointState, "joint_state", SAMPLE_PUB),
+            depth=1, name="driver-joint-state", send=sender,
         )
-        self.pub_diag = self.outbox.register(
-            self.create_publisher(DiagnosticArray, "/diagnostics", EVENT_QOS), depth=16
+        self.pub_diag = Outbox(
+            self.create_publisher(DiagnosticArray, "/diagnostics", EVENT_QOS),
+            depth=16, name="driver-diagnostics", send=sender,
         )
         topics = ("pressure_command",) if self.channels == 1 else PAIR_COMMANDS
         for channel, topic in enumerate(topics):
@@ -190,7 +188,7 @@ class DriverNode(LifecycleNode):
         self.create_timer(STALL_CHECK_PERIOD, self._check_sampling, clock=self.steady)
         self.context.on_shutdown(self.release)  # rclpy.shutdown() in this process vents at once
         self.get_logger().info(f"driver on backend {self.cfg.backend}")
-        if not self.outbox.gil_free:
+        if not self.pub_state.gil_free:
             self.get_logger().warning(
                 "librcl not found loaded: publishing holds the GIL, and a blocked write "
                 "holds the sampling thread with it"
@@ -247,7 +245,7 @@ class DriverNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Vent and release the hardware before the node goes (SIGINT, SIGTERM, exit)."""
         self.release()
-        closed = [box.close(OUTBOX_CLOSE) for box in (self.outbox_state, self.outbox)]
+        closed = [box.close(OUTBOX_CLOSE) for box in (self.pub_state, self.pub_diag)]
         if not all(closed):
             self.get_logger().warning(
                 f"a publish still blocked in the middleware after {OUTBOX_CLOSE:.0f} s "
@@ -455,7 +453,7 @@ class DriverNode(LifecycleNode):
                 msg = self._msg
                 msg.header.stamp = self.get_clock().now().to_msg()
                 msg.position = [self.cfg.joint.measure(self.position)]
-                self.outbox_state.publish(self.pub_state, msg)
+                self.pub_state.publish(msg)
             if not self._written or self._pending:
                 self._drive(now)
             self._written = self._pending = False
@@ -641,7 +639,7 @@ class DriverNode(LifecycleNode):
                     values[f"valve_v_{side}"] = f"{chain.volts:.4f}"
                     values[f"pressure_written_{side}_pa"] = f"{chain.pressure:.0f}"
             values.update({k: str(v) for k, v in sorted(self.counts.items())})
-            boxes = (self.outbox_state, self.outbox)
+            boxes = (self.pub_state, self.pub_diag)
             values["publish_dropped"] = str(sum(box.dropped for box in boxes))
             values["publish_failed"] = str(sum(box.failed for box in boxes))
             if backend is not None:
@@ -650,9 +648,8 @@ class DriverNode(LifecycleNode):
         message = f"vented: {reason}" if reason else "driving the valve"
         if fault:
             message = f"vented: {fault}"
-        self.outbox.publish(
-            self.pub_diag,
-            diagnostics(self, "driver", _LEVEL[mode], message, self.cfg.joint_name, values),
+        self.pub_diag.publish(
+            diagnostics(self, "driver", _LEVEL[mode], message, self.cfg.joint_name, values)
         )
 
 

@@ -8,27 +8,29 @@ machine (BENCHMARKS.md section 10, run C).  Every Python thread of the process
 stands still meanwhile; in the driver that is the sampling thread, which runs
 the command watchdog, the sensor checks and the board's heartbeat.
 
-An :class:`Outbox` serialises each message in the caller's thread (CPU work,
-no middleware lock) and queues the bytes; its own thread writes them with
-``rcl_publish_serialized_message`` called through :mod:`ctypes`, which
-releases the GIL for the call (:func:`gil_free_sender`).  A blocked write then
-holds that one thread: the caller's :meth:`Outbox.publish` never waits for the
-middleware, and the process's other threads run on.
+An :class:`Outbox` publishes one publisher's messages: it serialises each in
+the caller's thread (CPU work, no middleware lock) and queues the bytes; a
+thread of its own writes them with ``rcl_publish_serialized_message`` called
+through :mod:`ctypes`, which releases the GIL for the call
+(:func:`gil_free_sender`).  A blocked write then holds that one thread: the
+caller's :meth:`Outbox.publish` never waits for the middleware, the process's
+other threads run on, and so do the other outboxes' writes (a write held while
+a new reader of one topic is matched must not hold another topic's messages
+behind it: a campaign run reported a fault 1.97 s late that way,
+BENCHMARKS.md section 10).
 
-Each publisher has a queue of its own, of the depth it was registered with;
-beyond it the oldest message is dropped (counted: :attr:`Outbox.dropped`).
-Messages go out in the order they were queued, across publishers; one for a
-lifecycle publisher that is not activated when its turn comes is dropped, as
-rclpy's own ``publish`` would.  Where
-``librcl`` cannot be found loaded in the process, the thread publishes with
-rclpy's own ``publish`` (the GIL held again: :attr:`Outbox.gil_free` is false).
+The queue holds the newest ``depth`` messages; beyond it the oldest is
+dropped (counted: :attr:`Outbox.dropped`).  A message of a lifecycle
+publisher that is not activated when its turn comes is dropped, as rclpy's
+own ``publish`` would.  Where ``librcl`` cannot be found loaded in the
+process, the thread publishes with rclpy's own ``publish`` (the GIL held
+again: :attr:`Outbox.gil_free` is false).
 """
 
 from __future__ import annotations
 
 import collections
 import ctypes
-import itertools
 import os
 import threading
 from typing import Any, Callable, Optional
@@ -99,22 +101,26 @@ def rclpy_sender(publisher: Publisher, data: bytes) -> None:
 
 class Outbox:
     """
-    Queue messages for publishing and write them from one thread of its own.
+    Queue ``publisher``'s messages and write them from a thread of its own.
 
-    ``send`` writes one serialised message (default: :func:`gil_free_sender`,
-    else :func:`rclpy_sender`); tests pass their own.  ``name`` names the
-    thread.  :meth:`close` before the publishers are destroyed.
+    ``depth`` messages at most are queued; ``send`` writes one serialised
+    message (default: :func:`gil_free_sender`, else :func:`rclpy_sender`);
+    tests pass their own.  ``name`` names the thread.  :meth:`close` before
+    the publisher is destroyed.
     """
 
-    def __init__(self, name: str = "outbox", send: Optional[Sender] = None) -> None:
+    def __init__(self, publisher: Publisher, depth: int = 1, name: str = "outbox",
+                 send: Optional[Sender] = None) -> None:
+        if depth < 1:
+            raise ValueError(f"depth must be >= 1, got {depth}")
         found = gil_free_sender() if send is None else send
         self.gil_free = found is not None
         self._send: Sender = found or rclpy_sender
+        self.publisher = publisher
+        self._queue: collections.deque[bytes] = collections.deque(maxlen=depth)
         self._ready = threading.Condition()
-        self._queues: dict[Publisher, collections.deque] = {}
-        self._order = itertools.count()
         self._closing = False
-        #: Messages dropped unsent (their queue was full), and writes that failed.
+        #: Messages dropped unsent (the queue was full), and writes that failed.
         self.dropped = 0
         self.failed = 0
         #: The last failed write's error (None: none failed).
@@ -122,30 +128,21 @@ class Outbox:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def register(self, publisher: Publisher, depth: int = 1) -> Publisher:
-        """Give ``publisher`` a queue of ``depth`` messages; return it."""
-        if depth < 1:
-            raise ValueError(f"depth must be >= 1, got {depth}")
-        with self._ready:
-            self._queues[publisher] = collections.deque(maxlen=depth)
-        return publisher
-
-    def publish(self, publisher: Publisher, msg: Any) -> None:
-        """Serialise ``msg`` now and queue it for ``publisher`` (registered); never blocks."""
+    def publish(self, msg: Any) -> None:
+        """Serialise ``msg`` now and queue it; never blocks."""
         data = serialize_message(msg)
         with self._ready:
             if self._closing:
                 return
-            queue = self._queues[publisher]
-            if len(queue) == queue.maxlen:
+            if len(self._queue) == self._queue.maxlen:
                 self.dropped += 1
-            queue.append((next(self._order), data))
+            self._queue.append(data)
             self._ready.notify()
 
     def pending(self) -> int:
         """Return how many messages are queued and not yet being written."""
         with self._ready:
-            return sum(len(q) for q in self._queues.values())
+            return len(self._queue)
 
     def close(self, timeout: float = 1.0) -> bool:
         """
@@ -160,24 +157,21 @@ class Outbox:
             self._thread.join(timeout)
         return not self._thread.is_alive()
 
-    def _next(self) -> Optional[tuple[Publisher, bytes]]:
+    def _next(self) -> Optional[bytes]:
         """Wait for the oldest queued message; None once closing and nothing is left."""
         with self._ready:
-            while True:
-                ready = [(q[0][0], p) for p, q in self._queues.items() if q]
-                if ready:
-                    publisher = min(ready, key=lambda item: item[0])[1]
-                    return publisher, self._queues[publisher].popleft()[1]
+            while not self._queue:
                 if self._closing:
                     return None
                 self._ready.wait()
+            return self._queue.popleft()
 
     def _run(self) -> None:
-        while (item := self._next()) is not None:
-            if not getattr(item[0], "is_activated", True):
+        while (data := self._next()) is not None:
+            if not getattr(self.publisher, "is_activated", True):
                 continue  # a lifecycle publisher deactivated since: as rclpy's publish does
             try:
-                self._send(*item)
+                self._send(self.publisher, data)
             except Exception as exc:  # a destroyed publisher, a shut-down context: count it
                 with self._ready:
                     self.failed += 1
