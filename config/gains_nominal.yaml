@@ -4,8 +4,8 @@
 # epsmc: cost 0.4632 -> 0.1437 mm-equivalent in 200 runs, 64.7 s
 # smc: cost 0.4572 -> 0.1850 mm-equivalent in 200 runs, 59.2 s
 # psmc: cost 0.2361 -> 0.1672 mm-equivalent in 200 runs, 56.3 s
-# pid: cost 8.9067 -> 0.3720 mm-equivalent in 200 runs, 55.1 s
-# fuzzy: cost 15.6671 -> 0.3823 mm-equivalent in 200 runs, 52.3 s
+# pid: cost 8.9067 -> 0.3741 mm-equivalent in 200 runs, 55.1 s (tuned at 0.3720; 0.3741 since the start offset is bounded, BENCHMARKS.md 15)
+# fuzzy: cost 15.6671 -> 0.3831 mm-equivalent in 200 runs, 52.3 s (tuned at 0.3823; 0.3831 since the start offset is bounded, BENCHMARKS.md 15)
 /**/controller:
   ros__parameters:
     epsmc:

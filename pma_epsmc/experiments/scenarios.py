@@ -14,9 +14,10 @@ import numpy as np
 
 from pma_epsmc.control.laws import LoopConfig, make, REGISTRY
 from pma_epsmc.control.model import PmaModel
-from pma_epsmc.control.reference import Reference, Sinusoid
+from pma_epsmc.control.motionlimit import MotionLimiter
+from pma_epsmc.control.reference import Reference, RefSample, Sinusoid
 from pma_epsmc.control.safety import SafetyConfig, Supervisor
-from pma_epsmc.experiments.closedloop import Event, run, Trace
+from pma_epsmc.experiments.closedloop import Event, run, Supervised, Trace
 from pma_epsmc.experiments.metrics import chattering_index, max_error, mean_abs_error
 from pma_epsmc.params.spec import param, validate
 from pma_epsmc.sim.rig import RigParams, SimRig
@@ -142,3 +143,71 @@ def steady_start(reference: Reference = PAPER_REFERENCE) -> float:
     """Start of the steady window: one period of a periodic reference, else 1 s."""
     freq = getattr(reference, "frequency", None)
     return 1.0 / freq if freq else 1.0
+
+
+@dataclass(frozen=True)
+class Stall:
+    """
+    The sensor stream stops while the rig stands still, then resumes (a publisher stalled).
+
+    As the sim node meets a stall of its own process (a middleware write held
+    ~333 ms, BENCHMARKS.md section 15): no sample for ``duration``, the plant
+    stepped only for the last ``catch_up`` periods of it, the node's watchdog
+    venting meanwhile; the reference the controller holds is the one from the
+    stall's start until the law restarts on the first fresh sample, and the
+    live one from the next, through the node's motion limiter.
+    """
+
+    t_start: float = param(8.65, 0.0, 1e3, "when the samples stop", "s")
+    duration: float = param(0.34, 0.0, 10.0, "how long no sample comes", "s")
+    catch_up: int = param(20, 0, 1000, "periods the plant catches up at the end of it")
+    after: float = param(2.0, 0.1, 60.0, "how long the run goes on after it", "s")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def t_end(self) -> float:
+        """When the first fresh sample comes (the law restarts on it)."""
+        return self.t_start + self.duration
+
+
+def stall_run(
+    name: str,
+    gains: object,
+    model: PmaModel,
+    rig_params: RigParams,
+    stall: Stall = Stall(),
+    reference: Reference = PAPER_REFERENCE,
+    safety: Optional[SafetyConfig] = None,
+) -> Trace:
+    """Run law ``name`` behind the node's supervisor and motion limiter through ``stall``."""
+    cfg = safety or SafetyConfig()
+    dt = rig_params.dt
+    loop = LoopConfig(nominal_dt=dt)
+    law = make(name, gains, loop, model if REGISTRY[name].uses_model else None)
+    sup = Supervisor(cfg, loop.p_min, loop.p_max, period=dt)
+    ctrl, limiter = Supervised(law, sup), MotionLimiter()
+    rig = SimRig(rig_params)
+    rig.reset()
+    ctrl.reset(0.0, rig.sample(), rig.p_valve)
+    stale = RefSample(reference(stall.t_start).x)
+    frozen_until = stall.t_end - stall.catch_up * dt
+    n = int(round((stall.t_end + stall.after) / dt))
+    cols = np.empty((9, n))
+    for k in range(n):
+        t = k * dt
+        y = rig.sample()
+        ref = reference(t)
+        if stall.t_start <= t < stall.t_end - dt / 2:  # no sample: the watchdog vents
+            sup.check(t)
+            u = sup.command(t, None, y)
+            limiter.restart()
+        else:
+            raw = stale if stall.t_start <= t < stall.t_end + dt / 2 else ref
+            u = ctrl.update(t, y, limiter.step(t, raw, cfg))
+        cols[:, k] = (t, rig.x, rig.v, y, ref.x, u, law.u_unsat, rig.p_valve, law.proxy)
+        rig.command(u)
+        if not stall.t_start <= t < frozen_until - dt / 2:  # the stalled sim's plant stands
+            rig.step()
+    return Trace(*cols, dt=dt)

@@ -129,6 +129,7 @@ class Controller(ABC, Generic[G]):
         self._t: Optional[float] = None
         self._bump = 0.0
         self._match: Optional[float] = None
+        self._held = self.loop.p_min  # the command applied at the last reset [Pa]
         self.u = self.loop.p_min
         self.u_unsat = self.u
         self.saturated = False
@@ -165,8 +166,10 @@ class Controller(ABC, Generic[G]):
         Start bumplessly at time ``t`` from position ``y`` and applied command ``u``.
 
         The law's states start at the measured position; its first output is
-        offset onto ``u`` and that offset fades with ``bumpless_tau``.  With
-        ``u=None`` (nothing applied yet) the law starts unmodified.
+        offset onto ``u`` and that offset fades with ``bumpless_tau``.  While
+        it fades, the command stays between ``u`` and the law's own command
+        (see :meth:`update`).  With ``u=None`` (nothing applied yet) the law
+        starts unmodified.
         """
         self._t = t
         self._at_start = True
@@ -234,19 +237,28 @@ class Controller(ABC, Generic[G]):
         self.y = y
         self.error = ref.x - y
         raw = self._law(dt, y, x_hat, v_hat, ref)
+        lo, hi = self.loop.p_min, self.loop.p_max
         if self._match is not None:
-            # First period after a reset: offset the law onto the applied command.
+            # First period after a reset: offset the law onto the applied command,
+            # measured against the law's command as the valve takes it, so that a
+            # first command far outside the range (a set-point's transient) cannot
+            # become an offset larger than the range.
             if math.isfinite(raw):
-                self._bump = self._match - raw
+                self._bump = self._match - min(max(raw, lo), hi)
+                self._held = self._match
             self._match = None
+        u_lo, u_hi = lo, hi
         if self._bump != 0.0:
+            # While the offset fades, the command stays between the command applied
+            # at the reset and the law's own: never a pressure neither asked for.
+            own = min(max(raw, lo), hi)
+            u_lo, u_hi = (own, self._held) if own < self._held else (self._held, own)
             raw += self._bump
             self._bump *= math.exp(-dt / self.loop.bumpless_tau)
             if abs(self._bump) < 1.0:
                 self._bump = 0.0
         self.u_unsat = raw
-        lo, hi = self.loop.p_min, self.loop.p_max
-        u = lo if raw < lo else hi if raw > hi else raw
+        u = u_lo if raw < u_lo else u_hi if raw > u_hi else raw
         if u != u:  # NaN from a broken law must never reach the valve
             u = lo
         self.saturated = u != raw
