@@ -110,3 +110,17 @@ def test_a_restart_on_a_limited_set_point_does_not_drive_the_muscle_to_its_stop(
     x_top, u_top = _after_restart(name)
     assert x_top < 0.021
     assert u_top < 0.8 * P_MAX
+
+
+def test_a_law_given_its_own_command_is_not_saturated():
+    """The clip onto the law's own command gives the law what it asks: no anti-windup cue."""
+    law = Script([1.0e5] + [3.0e5] * 10)  # offset +1e5 from the applied 2e5
+    out = _run(law, 2.0e5, 11)
+    assert out[-1] == pytest.approx(3.0e5)
+    assert not law.saturated
+
+
+def test_a_command_cut_by_the_valve_range_is_saturated():
+    law = Script([3.0e5] + [9.0e5] * 10)
+    assert _run(law, 3.0e5, 11)[-1] == P_MAX
+    assert law.saturated

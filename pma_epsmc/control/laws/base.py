@@ -261,7 +261,9 @@ class Controller(ABC, Generic[G]):
         u = u_lo if raw < u_lo else u_hi if raw > u_hi else raw
         if u != u:  # NaN from a broken law must never reach the valve
             u = lo
-        self.saturated = u != raw
+        # Saturated: the valve range cut the command (law and offset), the anti-windup's
+        # cue. The clip to the law's own command is not: the law then gets what it asks.
+        self.saturated = not lo <= raw <= hi
         self.u = u
         return u
 
