@@ -1,10 +1,11 @@
 """
 ``pma-epsmc demo``: the sim, controller and reference nodes over DDS, recorded and measured.
 
-Starts ``sim`` and ``controller`` as separate processes (``pma-epsmc run NODE``,
-the same nodes as ``ros2 run``), waits until the loop is closed, starts
-``reference`` (the paper's eq. 24 by default), records every topic for
-``--duration`` seconds of the reference, stops the nodes (SIGINT, then SIGTERM,
+Starts ``sim``, ``controller`` and ``reference`` (the paper's eq. 24 by default)
+as separate processes (``pma-epsmc run NODE``, the same nodes as ``ros2 run``),
+waits until the loop is closed and the controller follows the reference,
+records every topic for ``--duration`` seconds from then, stops the nodes
+(SIGINT, then SIGTERM,
 then SIGKILL after a timeout), writes a rosbag2 MCAP directory, reads it back
 with ``rosbags`` and prints MaxERROR / InteERROR (eq. 25, steady window
 ``t >= 1/f``, on the sim's true position) and the latency figures.
@@ -19,6 +20,12 @@ process that subscribes to every topic of the domain (the loop's from the
 start, others as discovered) and keeps ``(receive time, message)`` in memory;
 the bag is written after the run, so recording costs the loop as little as
 possible.  :func:`run_loop` can record fewer topics (the benchmark does).
+
+All three nodes start together, before the measured window: a participant
+joining the domain can stall a publisher of the others for ~333 ms (Fast DDS's
+shared-memory port health check, BENCHMARKS.md section 15), which vents the
+loop; the reference starting after the loop had closed used to do that inside
+the window.
 """
 
 from __future__ import annotations
@@ -200,7 +207,10 @@ def run_loop(
     discover: bool = True,
 ) -> LoopRun:
     """
-    Run sim + controller, then reference for ``duration`` s; return what was recorded.
+    Run sim, controller and reference; record ``duration`` s from the reference's start.
+
+    The window starts at the first sample the controller answers with the
+    reference (all three nodes start together, so none joins the domain in it).
 
     ``node_args`` gives each node's ROS arguments (``-p``, ``--params-file``).
     The recorder takes ``topics`` (``{name: type}``; they must include the
@@ -220,15 +230,14 @@ def run_loop(
     cpu: dict[str, float] = {}
     wait: dict[str, float] = {}
     try:
-        for name in NODES[:2]:
+        for name in NODES:
             nodes.start(name, node_args.get(name, ()))
-        say(f"started sim and controller (ROS_DOMAIN_ID={domain_id}); waiting for the loop")
+        say(f"started {', '.join(NODES)} (ROS_DOMAIN_ID={domain_id}); waiting for the loop")
         loop_topics = [t for t in topics if t in LOOP_TOPICS
                        and t not in ("/reference", "/diagnostics")]
         _wait_for(lambda: all(rec.count(t) for t in loop_topics), nodes, startup_timeout,
                   "pressure_command answering joint_state (all of " + ", ".join(loop_topics)
                   + " recorded)")
-        nodes.start(NODES[2], node_args.get(NODES[2], ()))
         started: list[int] = []
         seen = [0]
 
@@ -244,7 +253,7 @@ def run_loop(
 
         _wait_for(following, nodes, startup_timeout, "the controller following the reference")
         t_ref0 = started[0] * 1e-9
-        say(f"loop closed, reference started; tracking for {duration:g} s")
+        say(f"loop closed, controller following the reference; tracking for {duration:g} s")
         pids = {c.name: c.proc.pid for c in nodes.children}
         pids["recorder"] = os.getpid()
         cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
