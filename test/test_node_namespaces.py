@@ -33,13 +33,9 @@ def joints():
                     **{"loop.nominal_dt": DT, "safety.sensor_timeout": 0.5})
         pub = graph.publisher(JointTrajectoryPoint, f"{ns}/reference")
         # streamed: one set-point on the best-effort, keep-last-1 topic can be lost while the
-        # controller's side of the match is still being made (the probe sees it first).
-        # With its velocity (0): a position-only step goes through the stream's smoothing
-        # observer, which overshoots it by ~20 % with large derivative estimates, and at
-        # this 250 Hz loop on a loaded machine the shipped EPSMC then chatters into the
-        # oscillation supervisor (BENCHMARKS.md section 15); this module is about namespaces.
-        graph.probe.create_timer(0.02, lambda pub=pub, x=x: pub.publish(
-            JointTrajectoryPoint(positions=[x], velocities=[0.0])))
+        # controller's side of the match is still being made (the probe sees it first)
+        graph.probe.create_timer(
+            0.02, lambda pub=pub, x=x: pub.publish(JointTrajectoryPoint(positions=[x])))
     yield graph
     graph.close()
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from pma_epsmc.control.estimators import ChainObserver
 from pma_epsmc.control.reference import RefSample, Sinusoid
 from pma_epsmc.control.trajectory import SetpointStream, Trajectory
 
@@ -132,3 +133,61 @@ def test_stream_reset_in_motion_moves_on_from_that_motion():
     stream.reset(0.01, 0.05)
     first = stream.sample(0.0)
     assert first.x > 0.01 and first.v > 0.0
+
+
+def _positions(stream: SetpointStream, dt: float, duration: float,
+               pushes: dict[int, float]) -> np.ndarray:
+    """Sample ``stream`` every ``dt``, pushing ``pushes[k]`` (positions alone) at period k."""
+    out = []
+    for k in range(int(round(duration / dt))):
+        if k in pushes:
+            stream.push(k * dt, pushes[k])
+        out.append(stream.sample(k * dt).x)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("bandwidth", [2.0, 10.0])
+@pytest.mark.parametrize("repeated", [False, True])
+def test_a_step_of_positions_alone_is_approached_and_never_passed(bandwidth, repeated):
+    # The observer alone peaks ~20 % past a step (28.5 mm for this 24 mm one).
+    stream = SetpointStream(bandwidth, 1e-3)
+    stream.reset(0.0)
+    pushes = dict.fromkeys(range(0, 2000, 20 if repeated else 2000), 0.024)
+    x = _positions(stream, 1e-3, 2.0, pushes)
+    assert x.max() <= 0.024
+    assert x[-1] == pytest.approx(0.024)
+
+
+def test_a_lone_step_after_a_silence_is_approached_and_never_passed():
+    # 10 mm streamed at 100 Hz for 1 s, silence, then 24 mm once: a step of 14 mm.
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(0.0)
+    pushes = {**dict.fromkeys(range(0, 1000, 10), 0.01), 2000: 0.024}
+    x = _positions(stream, 1e-3, 4.0, pushes)
+    assert x[2000:].max() <= 0.024
+    assert x[-1] == pytest.approx(0.024)
+
+
+def test_a_stream_of_positions_that_stops_stops_on_its_last_point():
+    # A ramp streamed at 100 Hz to 20 mm, then nothing: after the horizon (0.1 s) the
+    # stream holds 20 mm; the observer alone swings past it and back for a second.
+    stream = SetpointStream(2.0, 1e-3, horizon=0.1)
+    stream.reset(0.0)
+    pushes = {k: 0.02 * k / 400 for k in range(0, 401, 10)}
+    x = _positions(stream, 1e-3, 2.0, pushes)
+    on = np.nonzero(x == 0.02)[0]
+    assert on.size and np.all(x[on[0]:] == 0.02)
+
+
+def test_a_smooth_stream_of_positions_is_smoothed_as_before():
+    # A sine streamed at 100 Hz never repeats nor pauses: the observer's output, unchanged.
+    def stream_x(stream):
+        pushes = {k: 0.01 * math.sin(2 * math.pi * 0.5 * k * 1e-3) for k in range(0, 3000, 10)}
+        return _positions(stream, 1e-3, 3.0, pushes)
+
+    plain = SetpointStream(2.0, 1e-3)
+    plain.reset(0.0)
+    observer = ChainObserver(3, 2.0, 1e-3)
+    pushes = [0.01 * math.sin(2 * math.pi * 0.5 * (k - k % 10) * 1e-3) for k in range(3000)]
+    expected = np.array([observer.update(p)[0] for p in pushes])
+    assert np.array_equal(stream_x(plain), expected)

@@ -11,7 +11,11 @@ Two ways a set-point reaches the controller (plain Python, no ROS):
   velocities (and accelerations) are used exactly and extrapolated to each
   control sample; positions alone are smoothed by an integrator-chain
   observer (:class:`~pma_epsmc.control.estimators.ChainObserver`), which gives
-  consistent velocity and acceleration without differentiating noise.
+  consistent velocity and acceleration without differentiating noise.  The
+  observer passes a step by ~20 %, so a set-point to hold (repeated, the first
+  of a stream, or the first after a silence longer than the extrapolation
+  horizon) is approached but never passed: the smoothing stops on it; so is the
+  last one once the stream has been silent for the horizon.
   :class:`StreamClock` says when a streamed set-point was taken, so that one
   delayed on its way is extrapolated from its own time, not its arrival.
 """
@@ -184,6 +188,8 @@ class SetpointStream:
         self._exact = False
         self._last_v: Optional[tuple[float, float]] = None
         self._started = False
+        self._side = 0.0  # sign of (held set-point - smoothed position) when held, else 0
+        self._stopped = False  # stopped on the held set-point (until a new one)
 
     def reset(self, x: float, v: float = 0.0, a: float = 0.0) -> None:
         """
@@ -198,6 +204,8 @@ class SetpointStream:
         self._exact = False
         self._last_v = None
         self._started = True
+        self._side = 0.0
+        self._stopped = False
 
     @property
     def started(self) -> bool:
@@ -216,9 +224,16 @@ class SetpointStream:
         if not self._started:
             self.reset(x)
         if v is None:
+            # The first set-point of a stream (or after a silence), or one repeated: a
+            # step to hold, not a sample of a smooth motion.
+            held = (self._exact or self._t is None or x == self._point.x
+                    or t - self._t > self.horizon)
             self._exact = False
             self._last_v = None
             self._point = RefSample(x)
+            self._side, self._stopped = 0.0, False
+            if held:
+                self._hold(x)
         else:
             if a is None:
                 prev = self._last_v
@@ -241,8 +256,29 @@ class SetpointStream:
                 return RefSample(p.x + s * (p.v + 0.5 * s * p.a), p.v + s * p.a, p.a)
             s = self.horizon  # the stream stopped: hold where extrapolation ended
             return RefSample(p.x + s * (p.v + 0.5 * s * p.a))
+        if self._side == 0.0 and not self._stopped and self._t is not None \
+                and t - self._t > self.horizon:
+            self._hold(p.x)  # silent for the horizon: the stream holds its last one
+        if self._stopped:
+            return RefSample(p.x)
         z = self.observer.update(p.x)
+        if self._side != 0.0 and (float(z[0]) - p.x) * self._side > 0.0:
+            self._stop(p.x)  # passed the set-point it holds: stop on it
+            return RefSample(p.x)
         return RefSample(float(z[0]), float(z[1]), float(z[2]))
+
+    def _hold(self, x: float) -> None:
+        """Hold ``x``: approach it and stop on it; moving away from it already, stop now."""
+        x0, v0 = float(self.observer.state[0]), float(self.observer.state[1])
+        gap = x - x0
+        if gap * v0 < 0.0 or gap == 0.0:
+            self._stop(x)
+        else:
+            self._side = 1.0 if gap > 0.0 else -1.0
+
+    def _stop(self, x: float) -> None:
+        self.observer.reset([x])
+        self._side, self._stopped = 0.0, True
 
 
 class StreamClock:
