@@ -124,3 +124,11 @@ def test_a_command_cut_by_the_valve_range_is_saturated():
     law = Script([3.0e5] + [9.0e5] * 10)
     assert _run(law, 3.0e5, 11)[-1] == P_MAX
     assert law.saturated
+
+
+def test_a_law_that_falls_below_the_offset_is_given_its_own_command_unsaturated():
+    # applied 200 kPa, first 300 kPa (offset -100 kPa), then the law asks 15 kPa: the
+    # command is the law's own 15 kPa, not the offset's -85 kPa cut by the valve.
+    law = Script([3.0e5] + [1.5e4] * 10)
+    assert _run(law, 2.0e5, 11)[-1] == pytest.approx(1.5e4)
+    assert not law.saturated

@@ -168,26 +168,66 @@ def test_a_lone_step_after_a_silence_is_approached_and_never_passed():
     assert x[-1] == pytest.approx(0.024)
 
 
-def test_a_stream_of_positions_that_stops_stops_on_its_last_point():
-    # A ramp streamed at 100 Hz to 20 mm, then nothing: after the horizon (0.1 s) the
-    # stream holds 20 mm; the observer alone swings past it and back for a second.
+def test_a_stream_of_positions_that_stops_stops_on_its_last_point_without_a_jump():
+    # A ramp streamed at 100 Hz to 20 mm, then nothing: the observer swings past 20 mm as
+    # it did (to 21.05 mm) and, the stream silent, stops on 20 mm where it comes back.
     stream = SetpointStream(2.0, 1e-3, horizon=0.1)
     stream.reset(0.0)
     pushes = {k: 0.02 * k / 400 for k in range(0, 401, 10)}
     x = _positions(stream, 1e-3, 2.0, pushes)
     on = np.nonzero(x == 0.02)[0]
     assert on.size and np.all(x[on[0]:] == 0.02)
+    # no jump onto it: no step larger than the observer alone takes on the same points
+    assert np.abs(np.diff(x)).max() <= np.abs(np.diff(_plain(2.0, 1e-3, pushes, 2000))).max()
 
 
-def test_a_smooth_stream_of_positions_is_smoothed_as_before():
-    # A sine streamed at 100 Hz never repeats nor pauses: the observer's output, unchanged.
-    def stream_x(stream):
-        pushes = {k: 0.01 * math.sin(2 * math.pi * 0.5 * k * 1e-3) for k in range(0, 3000, 10)}
-        return _positions(stream, 1e-3, 3.0, pushes)
+def test_a_step_inside_a_stream_of_positions_is_not_passed():
+    # 10 mm streamed at 50 Hz, then 24 mm at 50 Hz: held from its third arrival on (40 ms),
+    # before the observer (2 Hz, the default) reaches it.
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(0.01)
+    pushes = {k: 0.01 if k < 1000 else 0.024 for k in range(0, 3000, 20)}
+    x = _positions(stream, 1e-3, 3.0, pushes)
+    assert x.max() <= 0.024
+    assert x[-1] == pytest.approx(0.024)
 
-    plain = SetpointStream(2.0, 1e-3)
-    plain.reset(0.0)
-    observer = ChainObserver(3, 2.0, 1e-3)
-    pushes = [0.01 * math.sin(2 * math.pi * 0.5 * (k - k % 10) * 1e-3) for k in range(3000)]
-    expected = np.array([observer.update(p)[0] for p in pushes])
-    assert np.array_equal(stream_x(plain), expected)
+
+def _plain(bandwidth: float, dt: float, pushes: dict[int, float], n: int) -> np.ndarray:
+    """Return the chain observer alone on the zero-order hold of ``pushes``, from the first."""
+    observer, held, out = ChainObserver(3, bandwidth, dt), pushes[0], []
+    observer.reset([held])
+    for k in range(n):
+        held = pushes.get(k, held)
+        out.append(observer.update(held)[0])
+    return np.array(out)
+
+
+def _sine(every: int, twice: bool = False) -> dict[int, float]:
+    """Return a 0.5 Hz cosine of 10 mm sampled every ``every`` ms (each sent twice over)."""
+    def at(k: int) -> float:
+        return 0.01 * math.cos(2 * math.pi * 0.5 * (k - k % (2 * every) if twice else k) * 1e-3)
+
+    return {k: at(k) for k in range(0, 4000, every)}
+
+
+@pytest.mark.parametrize("twice", [False, True])
+def test_a_smooth_stream_of_positions_is_smoothed_as_before(twice):
+    """A sine at 100 Hz, and at 50 Hz sent twice over (never three times running)."""
+    pushes = _sine(10, twice)
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(pushes[0])
+    assert np.array_equal(_positions(stream, 1e-3, 4.0, pushes), _plain(2.0, 1e-3, pushes, 4000))
+
+
+def test_a_stream_slower_than_the_horizon_is_not_held_once_its_rate_is_known():
+    # 5 Hz: every interval (0.2 s) is longer than the horizon (0.1 s), but not than three
+    # of its own; from the third point on the smoothing never stops (a stop leaves v = 0).
+    pushes = _sine(200)
+    stream = SetpointStream(2.0, 1e-3)
+    stream.reset(pushes[0])
+    v = []
+    for k in range(4000):
+        if k in pushes:
+            stream.push(k * 1e-3, pushes[k])
+        v.append(stream.sample(k * 1e-3).v)
+    assert all(value != 0.0 for value in v[400:])

@@ -12,10 +12,12 @@ Two ways a set-point reaches the controller (plain Python, no ROS):
   control sample; positions alone are smoothed by an integrator-chain
   observer (:class:`~pma_epsmc.control.estimators.ChainObserver`), which gives
   consistent velocity and acceleration without differentiating noise.  The
-  observer passes a step by ~20 %, so a set-point to hold (repeated, the first
-  of a stream, or the first after a silence longer than the extrapolation
-  horizon) is approached but never passed: the smoothing stops on it; so is the
-  last one once the stream has been silent for the horizon.
+  observer passes a step by ~20 %, so a set-point to hold (the first of a
+  stream, one sent three times running, or the first after a silence) is
+  approached and never passed: the smoothing stops on it where it reaches it;
+  so is the last one once the stream has been silent.  A silence is longer
+  than both the extrapolation horizon and three of the stream's own intervals,
+  so slow streams and streams sent twice over are smoothed as before.
   :class:`StreamClock` says when a streamed set-point was taken, so that one
   delayed on its way is extrapolated from its own time, not its arrival.
 """
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import bisect
 import collections
+import math
 from typing import Optional, Sequence
 
 import numpy as np
@@ -190,6 +193,8 @@ class SetpointStream:
         self._started = False
         self._side = 0.0  # sign of (held set-point - smoothed position) when held, else 0
         self._stopped = False  # stopped on the held set-point (until a new one)
+        self._before = math.nan  # the position-only set-point before the last one
+        self._interval = 0.0  # time between the last two set-points [s]
 
     def reset(self, x: float, v: float = 0.0, a: float = 0.0) -> None:
         """
@@ -206,6 +211,8 @@ class SetpointStream:
         self._started = True
         self._side = 0.0
         self._stopped = False
+        self._before = math.nan
+        self._interval = 0.0
 
     @property
     def started(self) -> bool:
@@ -224,10 +231,12 @@ class SetpointStream:
         if not self._started:
             self.reset(x)
         if v is None:
-            # The first set-point of a stream (or after a silence), or one repeated: a
-            # step to hold, not a sample of a smooth motion.
-            held = (self._exact or self._t is None or x == self._point.x
-                    or t - self._t > self.horizon)
+            # The first set-point of a stream, one sent three times running, or the first
+            # after a silence: a step to hold, not a sample of a smooth motion.
+            last = self._point.x
+            held = (self._exact or self._t is None or x == last == self._before
+                    or self._silent(t))
+            self._before = last
             self._exact = False
             self._last_v = None
             self._point = RefSample(x)
@@ -243,7 +252,13 @@ class SetpointStream:
             self._point = RefSample(x, v, a)
             # keep the observer on the exact stream so a switch to positions is smooth
             self.observer.reset([x, v, a])
+        if self._t is not None and t > self._t:
+            self._interval = t - self._t
         self._t = t
+
+    def _silent(self, t: float) -> bool:
+        """Whether no set-point came for longer than the horizon and three intervals."""
+        return self._t is not None and t - self._t > max(self.horizon, 3.0 * self._interval)
 
     def sample(self, t: float) -> RefSample:
         """Return the reference at control sample time ``t`` [s] (call once per period)."""
@@ -256,9 +271,8 @@ class SetpointStream:
                 return RefSample(p.x + s * (p.v + 0.5 * s * p.a), p.v + s * p.a, p.a)
             s = self.horizon  # the stream stopped: hold where extrapolation ended
             return RefSample(p.x + s * (p.v + 0.5 * s * p.a))
-        if self._side == 0.0 and not self._stopped and self._t is not None \
-                and t - self._t > self.horizon:
-            self._hold(p.x)  # silent for the horizon: the stream holds its last one
+        if self._side == 0.0 and not self._stopped and self._silent(t):
+            self._hold(p.x)  # the stream went silent: it holds its last set-point
         if self._stopped:
             return RefSample(p.x)
         z = self.observer.update(p.x)
@@ -268,10 +282,9 @@ class SetpointStream:
         return RefSample(float(z[0]), float(z[1]), float(z[2]))
 
     def _hold(self, x: float) -> None:
-        """Hold ``x``: approach it and stop on it; moving away from it already, stop now."""
-        x0, v0 = float(self.observer.state[0]), float(self.observer.state[1])
-        gap = x - x0
-        if gap * v0 < 0.0 or gap == 0.0:
+        """Hold ``x``: stop on it where the smoothing reaches it (no jump onto it)."""
+        gap = x - float(self.observer.state[0])
+        if gap == 0.0:
             self._stop(x)
         else:
             self._side = 1.0 if gap > 0.0 else -1.0

@@ -207,10 +207,12 @@ def run_loop(
     discover: bool = True,
 ) -> LoopRun:
     """
-    Run sim, controller and reference; record ``duration`` s from the reference's start.
+    Run sim, controller and reference; record ``duration`` s of the loop following it.
 
     The window starts at the first sample the controller answers with the
-    reference (all three nodes start together, so none joins the domain in it).
+    reference (all three nodes start together, so none joins the domain in it;
+    the reference's own time starts at its node's start, so the window opens at
+    a phase of it that depends on how long the loop took to close).
 
     ``node_args`` gives each node's ROS arguments (``-p``, ``--params-file``).
     The recorder takes ``topics`` (``{name: type}``; they must include the

@@ -97,7 +97,9 @@ class ControllerNodeConfig:
         read_only=True,
     )
     reference_horizon: float = param(
-        0.1, 0.0, 10.0, "longest extrapolation of a streamed set-point with derivatives", "s",
+        0.1, 0.0, 10.0, "longest extrapolation of a streamed set-point with derivatives; a"
+        " position-only stream silent for longer (and for three of its intervals) holds its"
+        " last set-point", "s",
         read_only=True,
     )
     reference_timeout: float = param(

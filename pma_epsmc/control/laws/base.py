@@ -129,7 +129,7 @@ class Controller(ABC, Generic[G]):
         self._t: Optional[float] = None
         self._bump = 0.0
         self._match: Optional[float] = None
-        self._held = self.loop.p_min  # the command applied at the last reset [Pa]
+        self._held = self.loop.p_min  # the command applied at the reset the offset is from [Pa]
         self.u = self.loop.p_min
         self.u_unsat = self.u
         self.saturated = False
@@ -236,24 +236,24 @@ class Controller(ABC, Generic[G]):
         self.x_hat, self.v_hat = x_hat, v_hat
         self.y = y
         self.error = ref.x - y
-        raw = self._law(dt, y, x_hat, v_hat, ref)
+        asked = self._law(dt, y, x_hat, v_hat, ref)  # the law's own command
         lo, hi = self.loop.p_min, self.loop.p_max
         if self._match is not None:
             # First period after a reset: offset the law onto the applied command,
             # measured against the law's command as the valve takes it, so that a
             # first command far outside the range (a set-point's transient) cannot
             # become an offset larger than the range.
-            if math.isfinite(raw):
-                self._bump = self._match - min(max(raw, lo), hi)
+            if math.isfinite(asked):
+                self._bump = self._match - min(max(asked, lo), hi)
                 self._held = self._match
             self._match = None
         u_lo, u_hi = lo, hi
+        raw = asked + self._bump
         if self._bump != 0.0:
             # While the offset fades, the command stays between the command applied
             # at the reset and the law's own: never a pressure neither asked for.
-            own = min(max(raw, lo), hi)
+            own = min(max(asked, lo), hi)
             u_lo, u_hi = (own, self._held) if own < self._held else (self._held, own)
-            raw += self._bump
             self._bump *= math.exp(-dt / self.loop.bumpless_tau)
             if abs(self._bump) < 1.0:
                 self._bump = 0.0
@@ -261,9 +261,10 @@ class Controller(ABC, Generic[G]):
         u = u_lo if raw < u_lo else u_hi if raw > u_hi else raw
         if u != u:  # NaN from a broken law must never reach the valve
             u = lo
-        # Saturated: the valve range cut the command (law and offset), the anti-windup's
-        # cue. The clip to the law's own command is not: the law then gets what it asks.
-        self.saturated = not lo <= raw <= hi
+        # Saturated (the anti-windup's cue): the command is neither what the law and the
+        # offset ask nor what the law alone asks (a clip onto the law's own command
+        # gives the law what it asks).
+        self.saturated = u != raw and u != asked
         self.u = u
         return u
 
