@@ -357,6 +357,37 @@ def on_steady_time(graph, step):
     return node, sent
 
 
+def test_a_slow_publish_does_not_let_the_next_command_out_faster_than_the_rate(graph):
+    """
+    The rate limit holds between the publishes, whatever stamped them.
+
+    Each command's publish takes 0.9 ms on the supervisor's clock (a write held in the
+    middleware), and the next sample is handled 0.1 ms after it returns: two commands
+    0.1 ms apart may differ by the rate times 0.1 ms, not times the 1 ms between the
+    samples (a campaign run saw 41.7 kPa in 0.92 ms of the sender's stamps, 20.9 allowed).
+    """
+    node = ControllerNode(context=graph.ctx, parameter_overrides=[
+        Parameter("safety.sensor_timeout", value=TIMEOUT)])
+    clock = node.watch_clock = FakeClock(T0)
+    sent = []  # (command, clock when the publish began, when it returned)
+
+    def publish(msg):
+        start = clock.t
+        clock.t = clock.end = clock.t + 0.9e-3
+        sent.append((msg.fluid_pressure, start, clock.t))
+
+    node.pub_commands[0].publish = publish
+    node._on_point(JointTrajectoryPoint(positions=[0.02]))  # far off: the command ramps
+    for _ in range(20):
+        clock.t = clock.end = clock.t + 0.1e-3
+        node._on_sample(sample_at(node.get_clock().now().nanoseconds * 1e-9, 0.0))
+    rate = node.safety.rate_limit
+    steps = [(b[0] - a[0], b[1] - a[2]) for a, b in zip(sent, sent[1:])]
+    assert max(du for du, _ in steps) > 0.0  # it ramps: the bound below is not vacuous
+    assert all(abs(du) <= rate * gap + 1e-6 for du, gap in steps), steps
+    node.destroy_node()
+
+
 def test_the_watchdogs_early_tick_waits_for_the_timeout_then_vents(graph):
     node, sent = on_steady_time(graph, step=0.0005)
     node._on_watchdog()

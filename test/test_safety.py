@@ -351,6 +351,14 @@ def test_the_rate_limit_is_paced_by_the_time_commands_are_handed_out():
     assert sup.command(1e-3, P_MAX, 0.01) == pytest.approx(first + CFG.rate_limit * 1e-3)
 
 
+def test_the_rate_limit_counts_from_when_the_last_command_left():
+    """A publish that returned 0.8 ms late leaves the next command 0.2 ms of rate, not 1 ms."""
+    sup = running()
+    first = sup.command(0.0, P_MIN, 0.01)
+    sup.handed_out(0.8e-3)
+    assert sup.command(1e-3, P_MAX, 0.01) == pytest.approx(first + CFG.rate_limit * 0.2e-3)
+
+
 def test_commands_handed_out_at_the_same_instant_do_not_move():
     sup = running()
     first = sup.command(0.0, P_MAX, 0.01)

@@ -327,6 +327,17 @@ class Supervisor:
             lim.rate = cfg.rate_limit
         self.detector.configure(*self._oscillation_limits())
 
+    def handed_out(self, t: float) -> None:
+        """
+        Record that the last commands left at ``t`` [s] (the caller's clock, after the publish).
+
+        The next may move by at most the rate times the time since: a publish that
+        took long (a preempted or blocked write) cannot let the next command out
+        closer to it than the rate allows, on any clock that stamped both.
+        """
+        for lim in self.limiters:
+            lim.t = t if lim.t is None else max(lim.t, t)
+
     @property
     def applied(self) -> float:
         """Return the last command handed to the valve [Pa]."""

@@ -443,6 +443,7 @@ class ControllerNode(Node):
     def _publish_answers(self) -> None:
         for pub, answer in zip(self.pub_commands, self._answers):
             pub.publish(answer)
+        self.sup.handed_out(self._now())  # the rate limit counts from here, not the shaping
 
     def _to_muscle(self, y: float, v: Optional[float]) -> tuple[float, Optional[float]]:
         """Return a checked joint-space sample (position, velocity or None) in muscle space."""
