@@ -21,11 +21,12 @@ start, others as discovered) and keeps ``(receive time, message)`` in memory;
 the bag is written after the run, so recording costs the loop as little as
 possible.  :func:`run_loop` can record fewer topics (the benchmark does).
 
-All three nodes start together, before the measured window: a participant
-joining the domain can stall a publisher of the others for ~333 ms (Fast DDS's
-shared-memory port health check, BENCHMARKS.md section 15), which vents the
-loop; the reference starting after the loop had closed used to do that inside
-the window.
+All three nodes start together, and the recording starts again
+:data:`SETTLE` s after the loop has closed: a participant joining the domain can
+stall a publisher of the others for ~333 ms up to ~3 s after it joined (Fast
+DDS's shared-memory port health check, BENCHMARKS.md section 15), which vents
+the loop; the reference starting after the loop had closed used to do that
+inside the measured window.
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ import numpy as np
 from pma_epsmc.nodes.recorder import Recorder
 from pma_epsmc.nodes.recording import LOOP_TOPICS, named, reference_start_ns, stamp_ns
 from pma_epsmc.params.files import require_share_file
+
+#: Seconds between the loop closing and the measured window: the nodes' discovery settles.
+SETTLE = 4.0
 
 #: The nodes of the simulated loop, in start order.
 NODES = ("sim", "controller", "reference")
@@ -204,15 +208,16 @@ def run_loop(
     domain_id: int, duration: float, log_dir: Path, node_args: Mapping[str, Sequence[str]],
     startup_timeout: float = 30.0, stop_timeout: float = 3.0, progress: float = 2.0,
     say: Callable[[str], None] = print, topics: Mapping[str, str] = LOOP_TOPICS,
-    discover: bool = True,
+    discover: bool = True, settle: float = SETTLE,
 ) -> LoopRun:
     """
     Run sim, controller and reference; record ``duration`` s of the loop following it.
 
-    The window starts at the first sample the controller answers with the
-    reference (all three nodes start together, so none joins the domain in it;
-    the reference's own time starts at its node's start, so the window opens at
-    a phase of it that depends on how long the loop took to close).
+    All three nodes start together; once the controller follows the reference the
+    run waits ``settle`` s (discovery settles: no participant joins in the window)
+    and records afresh. The window starts at the first sample the controller
+    answers with the reference after that, at a phase of the reference that
+    depends on how long the start took (its time starts at its node's start).
 
     ``node_args`` gives each node's ROS arguments (``-p``, ``--params-file``).
     The recorder takes ``topics`` (``{name: type}``; they must include the
@@ -254,6 +259,17 @@ def run_loop(
             return bool(started)
 
         _wait_for(following, nodes, startup_timeout, "the controller following the reference")
+        if settle > 0.0:
+            say(f"loop closed; {settle:g} s for discovery to settle")
+            deadline = time.monotonic() + settle
+            while time.monotonic() < deadline:
+                time.sleep(0.02)
+                nodes.check("while discovery settles")
+            rec.restart()
+            started.clear()
+            seen[0] = 0
+            _wait_for(following, nodes, startup_timeout,
+                      "the controller following the reference after the settle")
         t_ref0 = started[0] * 1e-9
         say(f"loop closed, controller following the reference; tracking for {duration:g} s")
         pids = {c.name: c.proc.pid for c in nodes.children}

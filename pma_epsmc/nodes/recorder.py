@@ -67,6 +67,7 @@ class Recorder:
         self.publish_ns: dict[str, list[int]] = {}
         self.types: dict[str, str] = {}
         self.recording = True
+        self._lock = threading.Lock()  # _take appends, restart clears
         self._classes: dict[str, Any] = {}
         self._subs: list[tuple[Subscription, list[tuple[int, bytes]], list[int]]] = []
         self._skip: set[str] = set()
@@ -119,8 +120,17 @@ class Recorder:
                 if self.recording:
                     raw, info = taken
                     received = info.get("received_timestamp") or time.time_ns()
-                    records.append((received, raw))
-                    sent.append(info.get("source_timestamp") or received)
+                    with self._lock:
+                        records.append((received, raw))
+                        sent.append(info.get("source_timestamp") or received)
+
+    def restart(self) -> None:
+        """Forget what was recorded so far: the recording starts again from now."""
+        with self._lock:
+            for records in self.records.values():
+                records.clear()
+            for sent in self.publish_ns.values():
+                sent.clear()
 
     def _run(self) -> None:
         next_discovery = time.monotonic()
