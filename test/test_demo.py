@@ -186,3 +186,38 @@ def test_reference_start_is_where_the_set_point_leaves_the_hold() -> None:
     assert reference_start_ns(held) is None
     assert reference_start_ns(held + [state(5 * 10**6, 0.01, 0.02), state(6 * 10**6, 0.011)]) \
         == 5 * 10**6
+
+
+def test_a_recorder_restart_forgets_what_it_had_and_records_on() -> None:
+    """What the demo's window starts with after its settle: only what came after."""
+    from rosharness import Graph, wait_for
+    from sensor_msgs.msg import FluidPressure
+
+    from pma_epsmc.nodes.recorder import Recorder
+
+    graph = Graph(71)
+    rec = Recorder(71, {"/probe": "sensor_msgs/msg/FluidPressure"}, discover=False)
+    try:
+        pub = graph.publisher(FluidPressure, "/probe")
+        count = [0]
+
+        def send() -> None:
+            count[0] += 1
+            pub.publish(FluidPressure(fluid_pressure=float(count[0])))
+
+        timer = graph.probe.create_timer(0.01, send)
+        wait_for(lambda: rec.count("/probe") > 5, "messages recorded")
+        timer.cancel()
+        wait_for(lambda: rec.messages("/probe", 1)[0][1].fluid_pressure == count[0],
+                 "the last one sent recorded")
+        rec.restart()
+        assert rec.count("/probe") == 0 and not rec.publish_ns["/probe"]
+        before = count[0]
+        graph.probe.create_timer(0.01, send)
+        wait_for(lambda: rec.count("/probe") > 5, "messages recorded after the restart")
+        values = [m.fluid_pressure for _, m in rec.messages("/probe")]
+        assert min(values) > before
+        assert len(rec.publish_ns["/probe"]) == rec.count("/probe")
+    finally:
+        rec.close()
+        graph.close()
