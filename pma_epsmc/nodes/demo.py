@@ -5,10 +5,10 @@ Starts ``sim``, ``controller`` and ``reference`` (the paper's eq. 24 by default)
 as separate processes (``pma-epsmc run NODE``, the same nodes as ``ros2 run``),
 waits until the loop is closed and the controller follows the reference,
 records every topic for ``--duration`` seconds from then, stops the nodes
-(SIGINT, then SIGTERM,
-then SIGKILL after a timeout), writes a rosbag2 MCAP directory, reads it back
-with ``rosbags`` and prints MaxERROR / InteERROR (eq. 25, steady window
-``t >= 1/f``, on the sim's true position) and the latency figures.
+(SIGINT, then SIGTERM, then SIGKILL after a timeout), writes a rosbag2 MCAP
+directory, reads it back with ``rosbags`` and prints MaxERROR / InteERROR
+(eq. 25, steady window ``t >= 1/f``, on the sim's true position) and the
+latency figures.
 
 The nodes run in their own ROS domain (``--domain-id``; by default one derived
 from the process id, 1-100, printed at start) and discovery is limited to
@@ -261,10 +261,9 @@ def run_loop(
         _wait_for(following, nodes, startup_timeout, "the controller following the reference")
         if settle > 0.0:
             say(f"loop closed; {settle:g} s for discovery to settle")
-            deadline = time.monotonic() + settle
-            while time.monotonic() < deadline:
-                time.sleep(0.02)
-                nodes.check("while discovery settles")
+            end = time.monotonic() + settle
+            _wait_for(lambda: time.monotonic() >= end, nodes, settle + 1.0,
+                      "discovery to settle")
             rec.restart()
             started.clear()
             seen[0] = 0

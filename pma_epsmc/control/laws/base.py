@@ -238,13 +238,14 @@ class Controller(ABC, Generic[G]):
         self.error = ref.x - y
         asked = self._law(dt, y, x_hat, v_hat, ref)  # the law's own command
         lo, hi = self.loop.p_min, self.loop.p_max
+        own = min(max(asked, lo), hi)  # ... as the valve takes it
         if self._match is not None:
             # First period after a reset: offset the law onto the applied command,
             # measured against the law's command as the valve takes it, so that a
             # first command far outside the range (a set-point's transient) cannot
             # become an offset larger than the range.
             if math.isfinite(asked):
-                self._bump = self._match - min(max(asked, lo), hi)
+                self._bump = self._match - own
                 self._held = self._match
             self._match = None
         u_lo, u_hi = lo, hi
@@ -252,7 +253,6 @@ class Controller(ABC, Generic[G]):
         if self._bump != 0.0:
             # While the offset fades, the command stays between the command applied
             # at the reset and the law's own: never a pressure neither asked for.
-            own = min(max(asked, lo), hi)
             u_lo, u_hi = (own, self._held) if own < self._held else (self._held, own)
             self._bump *= math.exp(-dt / self.loop.bumpless_tau)
             if abs(self._bump) < 1.0:
