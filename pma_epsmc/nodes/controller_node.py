@@ -712,6 +712,10 @@ class ControllerNode(Node):
             self._publish_safe()
         if found:
             self._time_vent(due - self._watch_after, now - due)
+            self.get_logger().warning(
+                f"no sample for sensor_timeout ({self.safety.sensor_timeout * 1e3:g} ms): "
+                f"vented; the law restarts on the next sample"
+            )
 
     def _time_vent(self, silent_since: float, tick_late: float) -> None:
         """Record how long after the timeout the sensor-loss vent went out; warn if late."""
