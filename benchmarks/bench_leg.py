@@ -6,8 +6,10 @@ executables as ``ros2 run``) on config/leg.yaml: hip and knee, each a
 namespaced node in its process's one executor.  A client in this process
 streams each joint its reference (the paper's sinusoid through the joint's
 pulley, in rad) at ``--rate`` Hz on ``/<joint>/reference``, as a stack's
-trajectory controller would.  After the loop has closed it measures for
-``--duration`` seconds and prints, per joint:
+trajectory controller would.  Once the loop has closed it waits the demo's
+:data:`~pma_epsmc.nodes.demo.SETTLE` (a participant joining the domain can stall
+a publisher 333 ms some seconds later: Fast DDS's shared-memory health check),
+then measures for ``--duration`` seconds and prints, per joint:
 
 - the sim's late periods (a period whose step ran more than one period late),
   from the sim's ``/diagnostics`` (counts at the end minus at the start);
@@ -54,6 +56,7 @@ from pma_epsmc.nodes.demo import (
     LoopError,
     Nodes,
     runqueue_wait_seconds,
+    SETTLE,
 )
 from pma_epsmc.nodes.recorder import Recorder
 from pma_epsmc.nodes.reference_node import point
@@ -202,6 +205,10 @@ def run(domain: int, joints: Sequence[str], duration: float, rate: float, logs: 
             if time.monotonic() > deadline:
                 raise LoopError(f"the controllers did not run within {STARTUP_S:g} s")
             time.sleep(0.1)
+        settled = time.monotonic() + SETTLE  # past a join's stall, as the demo waits
+        while time.monotonic() < settled:
+            time.sleep(0.1)
+            nodes.check("while the loop settles")
         t0_ns = time.time_ns()
         pids = {c.name: c.proc.pid for c in nodes.children}
         pids["bench (client, recorder)"] = os.getpid()
