@@ -3,13 +3,14 @@ CPU per sample of the controller's and the sim's own code, in one process, witho
 
 Builds the leg's hip (config/leg.yaml) as one ``sim`` and one ``controller``
 node in this process, unspun, with discovery off, and drives one 1 kHz
-period after another by hand: the sim's timer tick (its schedule set so that
-one period is due: plant step, ``joint_state`` and ``~/true_state``
-published), the sample handed to the controller's ``_on_sample`` (checks,
-reference, law, interaction limits, supervisor, the command and ``~/state``
-published, the trajectory intake read), the command to the sim's
-``_on_command``.  A reference point comes every tenth period (100 Hz, as
-benchmarks/bench_leg.py streams it).  The controller runs on sim time, each
+period after another by hand: the sim's tick (its sampling thread not
+started, its schedule set so that one period is due: plant step,
+``joint_state`` and ``~/true_state`` published), the sample handed to the
+controller's ``_on_sample`` (checks, reference, law, interaction limits,
+supervisor, the command and ``~/state`` published, the trajectory intake
+read), the command to the sim's ``_on_command``.  A reference point comes
+every tenth period (100 Hz, as benchmarks/bench_leg.py streams it).  The
+controller runs on sim time, each
 sample 1 ms after the last, so the law sees the loop's period whatever the
 loop's own speed.  Publishing goes through rclpy and the RMW with no
 subscriber; the executor, the take and deserialisation of the inputs and the
@@ -54,7 +55,8 @@ class Loop:
     """The hip's sim and controller, unspun, stepped one period at a time."""
 
     def __init__(self, ctx: rclpy.Context) -> None:
-        self.sim = SimNode(context=ctx, node_name="sim", cli_args=pinned("/hip", "sim"))
+        self.sim = SimNode(sampling=False, context=ctx, node_name="sim",
+                           cli_args=pinned("/hip", "sim"))
         # the sim's samples (real time) reach the controller by hand only, restamped
         self.ctl = ControllerNode(
             context=ctx, node_name="controller",

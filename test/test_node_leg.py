@@ -21,7 +21,7 @@ from pma_epsmc.driver.emulator import cli_process
 from pma_epsmc.nodes import joints
 from pma_epsmc.nodes.common import from_sec
 from pma_epsmc.nodes.controller_node import ControllerNode, STATE_FIELDS
-from pma_epsmc.nodes.sim_node import TRUE_FIELDS
+from pma_epsmc.nodes.sim_node import SimNode, TRUE_FIELDS
 from pma_epsmc.params.files import load_param_file, SOURCE_ROOT
 
 #: The ROS domain of this file (no other test file uses 62: grep test/ for DOMAIN).
@@ -194,5 +194,33 @@ def test_each_hosted_controller_has_the_other_joints_as_its_peers():
         finally:
             for node in nodes:
                 node.destroy_node()
+    finally:
+        graph.close()
+
+
+def test_the_hosted_sims_sample_at_instants_spread_over_the_period():
+    """``multi_sim``'s two joints sample half a period apart on the steady clock."""
+    graph = Graph(DOMAIN)
+    try:
+        joint, name, own = joints.HOSTS["multi_sim"]
+        nodes = joints.build("multi_sim", joint, name, context=graph.ctx, own=own)
+        try:
+            _, hip, knee = nodes
+            dt = hip.dt
+            assert knee.dt == dt
+            assert (knee.schedule.t0 - hip.schedule.t0) % dt == pytest.approx(dt / 2, abs=1e-9)
+        finally:
+            for node in nodes:
+                node.destroy_node()
+    finally:
+        graph.close()
+
+
+@pytest.mark.parametrize("phase", [-0.1, 1.0, float("nan")])
+def test_a_sampling_phase_outside_the_period_is_refused(phase):
+    graph = Graph(DOMAIN)
+    try:
+        with pytest.raises(ValueError, match="phase"):
+            SimNode(phase=phase, context=graph.ctx)
     finally:
         graph.close()

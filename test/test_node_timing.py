@@ -2,7 +2,8 @@
 Timing on wall time over DDS: sample stamps, delayed set-points, the garbage collector.
 
 - The real-time sim stamps a sample with the instant its state belongs to,
-  however late the timer tick that publishes it.
+  however late the tick that publishes it, and samples on a thread of its
+  own, not from the executor.
 - The controller extrapolates a streamed set-point from the time it was
   taken (its ``time_from_start``), not from when it arrived.
 - A node run by ``main_for`` freezes what start-up allocated out of the
@@ -15,6 +16,7 @@ import gc
 import time
 
 from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from rclpy.node import Node
 from rosharness import Graph, stamp_of, wait_for
@@ -42,6 +44,33 @@ def test_real_time_sim_stamps_each_sample_with_the_time_of_its_state(graph_60) -
     t_rig = TRUE_FIELDS.index("t")
     offsets = [stamp_of(m) - m.position[t_rig] for m in truth[-300:]]
     assert max(offsets) - min(offsets) < 1e-6
+
+
+def test_real_time_sim_samples_on_its_own_thread_and_stops_when_destroyed(graph_60) -> None:
+    """Never spun by an executor, the sim still steps and publishes; destroyed, it stops."""
+    samples = graph_60.collect(JointState, "joint_state", depth=1000)
+    sim = SimNode(context=graph_60.ctx)
+    try:
+        wait_for(lambda: len(samples) >= 100, "100 samples from a sim no executor spins")
+    finally:
+        sim.destroy_node()
+    assert not sim.sampling
+
+
+def test_a_sim_whose_sampling_fails_reports_it_as_an_error(graph_60) -> None:
+    """A tick that raises stops sampling, and ``/diagnostics`` says so (not a silent stop)."""
+    sim = graph_60.start(SimNode, diagnostics_period=0.1)
+    samples = graph_60.collect(JointState, "joint_state", depth=1000)
+    wait_for(lambda: samples, "a first sample")
+
+    def broken_step() -> None:
+        raise RuntimeError("plant broke")
+
+    sim.rig.step = broken_step
+    values = graph_60.wait_diag("/sim", lambda v: "plant broke" in v["message"],
+                                "the failure reported")
+    assert values["level"] == str(ord(DiagnosticStatus.ERROR))
+    wait_for(lambda: not sim.sampling, "the sampling thread ended")
 
 
 def test_a_delayed_set_point_is_extrapolated_from_its_own_time(graph_60) -> None:

@@ -13,6 +13,21 @@ def test_a_tick_owes_the_periods_elapsed_since_the_last():
     assert sched.state_time == pytest.approx(10.0 + 5 * DT)
 
 
+@pytest.mark.parametrize("t0", [2.0, 3.7e5, 1e7])  # uptimes: seconds, days, months
+def test_a_tick_just_after_the_next_due_time_owes_one_period(t0):
+    sched = PeriodSchedule(DT, t0=t0)
+    assert sched.next_due == pytest.approx(t0 + DT, abs=1e-12 * t0)
+    for _ in range(1000):
+        assert sched.advance(sched.next_due + 1e-9) == 1
+    assert sched.k == 1000 and sched.late == 0
+
+
+def test_after_a_stall_the_next_due_time_is_the_period_after_the_catch_up():
+    sched = PeriodSchedule(DT, t0=0.0, max_catch_up=5)
+    sched.advance(50.5 * DT)
+    assert sched.next_due == pytest.approx(51 * DT)
+
+
 def test_a_second_tick_in_the_same_period_owes_nothing():
     sched = PeriodSchedule(DT, t0=0.0)
     sched.advance(5.5 * DT)

@@ -16,6 +16,7 @@ QoS (see docs/ros-interface.md):
 from __future__ import annotations
 
 import collections
+import ctypes
 import gc
 import signal
 import sys
@@ -211,6 +212,36 @@ def main_for(
     return code
 
 
+#: ``prctl`` option that sets the calling thread's timer slack (linux/prctl.h).
+PR_SET_TIMERSLACK = 29
+
+
+def tighten_timer_slack(ns: int = 1) -> Optional[str]:
+    """
+    Set the calling thread's timer slack to ``ns`` nanoseconds; return None, or why not.
+
+    Linux lets a timed wait of a thread on the default scheduler end as much
+    as its slack (50 us by default) late. A sampling thread that sleeps to
+    each period's end calls this first, so that its samples are taken on
+    time. Only the calling thread (and threads it starts later) is changed:
+    the executor's timers keep the default. ``ns`` must be at least 1 (0
+    would restore the default).
+    """
+    if ns < 1:
+        raise ValueError(f"a timer slack of {ns} ns: it must be at least 1")
+    if not sys.platform.startswith("linux"):
+        return f"timer slack left as it is: {sys.platform} is not Linux"
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError) as exc:
+        return f"timer slack left as it is: no prctl ({exc})"
+    prctl.argtypes = [ctypes.c_int] + [ctypes.c_ulong] * 4
+    prctl.restype = ctypes.c_int
+    if prctl(PR_SET_TIMERSLACK, ns, 0, 0, 0) != 0:
+        return f"timer slack left as it is: prctl failed, errno {ctypes.get_errno()}"
+    return None
+
+
 class Window:
     """The last ``n`` values of a quantity, with percentiles for diagnostics."""
 
@@ -224,6 +255,12 @@ class Window:
     def __len__(self) -> int:
         """Return the number of values held."""
         return len(self._values)
+
+    def copy(self) -> "Window":
+        """Return a window holding the same values (to read them while this one fills)."""
+        other = Window()
+        other._values = self._values.copy()  # the same length bound
+        return other
 
     def percentile(self, q: float) -> float:
         """Return the ``q``-th percentile of the values (NaN when empty)."""

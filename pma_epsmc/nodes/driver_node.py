@@ -93,6 +93,7 @@ from pma_epsmc.nodes.common import (
     PAIR_COMMANDS,
     SAMPLE_PUB,
     SAMPLE_SUB,
+    tighten_timer_slack,
     to_sec,
     Window,
 )
@@ -393,6 +394,9 @@ class DriverNode(LifecycleNode):
         """Run the sampling thread: read, check, publish, drive; until stopped or failed."""
         backend = self._backend
         assert backend is not None
+        why_not = tighten_timer_slack()  # a paced sleep wakes on time, not up to 50 us late
+        if why_not:
+            self.get_logger().warning(why_not)
         next_t = self._now()
         while not self._stop.is_set():
             if not backend.paced:

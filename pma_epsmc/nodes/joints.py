@@ -19,6 +19,10 @@ ones, while the process's parameter files and ``-p`` overrides reach every
 node as usual: each joint's parameters sit in the same file under its
 fully qualified name (``/**/hip/controller: ros__parameters: ...``,
 config/leg.yaml).
+
+``multi_sim`` staggers its joints: joint ``i`` of ``n`` samples ``i/n`` of a
+period after the others (:func:`staggered`), so that no joint's sample waits
+behind another's, in the sim's process or in the controller's.
 """
 
 from __future__ import annotations
@@ -33,10 +37,30 @@ from pma_epsmc.nodes.common import main_for
 from pma_epsmc.nodes.params import Params
 from pma_epsmc.params.nodes import joint_namespaces, JointsConfig
 
-#: The hosting executables: name -> (the node class of a joint, its node name).
-HOSTS: dict[str, tuple[Callable[..., Node], str]] = {
-    "multi_controller": (controller_node.ControllerNode, controller_node.NODE_NAME),
-    "multi_sim": (sim_node.SimNode, sim_node.NODE_NAME),
+
+def staggered(index: int, count: int) -> dict[str, Any]:
+    """
+    Return a sim joint's own arguments: joint ``index`` of ``count`` samples at ``index/count``.
+
+    So no joint's sample waits behind another's, neither for the sim's GIL nor
+    in the controller's executor: with two joints, aligned instants gave a
+    stamp-to-command p50 of 0.43-0.51 ms and staggered ones 0.35-0.40
+    (BENCHMARKS.md, section 13).
+    """
+    return {"phase": index / count}
+
+
+def unstaggered(index: int, count: int) -> dict[str, Any]:
+    """Return a joint's own arguments: none (a controller answers whenever its sample comes)."""
+    return {}
+
+
+#: The hosting executables: name -> (the node class of a joint, its node name, each
+#: joint's own arguments from its index and the number of joints).
+HOSTS: dict[str, tuple[Callable[..., Node], str, Callable[[int, int], dict[str, Any]]]] = {
+    "multi_controller": (controller_node.ControllerNode, controller_node.NODE_NAME,
+                         unstaggered),
+    "multi_sim": (sim_node.SimNode, sim_node.NODE_NAME, staggered),
 }
 
 
@@ -58,11 +82,13 @@ def pinned(namespace: str, name: str) -> list[str]:
 
 
 def build(host: str, joint: Callable[..., Node], joint_node: str,
-          context: Optional[Context] = None) -> list[Node]:
+          context: Optional[Context] = None,
+          own: Callable[[int, int], dict[str, Any]] = unstaggered) -> list[Node]:
     """
     Return the host node ``host`` and one ``joint`` node per joint, in that order.
 
-    All on ``context`` (rclpy's default if None).
+    All on ``context`` (rclpy's default if None); joint ``i`` of ``n`` also
+    gets the arguments ``own(i, n)``.
 
     A joint that fails to build (a bad parameter) destroys the nodes built
     before it and raises, so no half-built leg runs; a ValueError then names
@@ -71,10 +97,11 @@ def build(host: str, joint: Callable[..., Node], joint_node: str,
     """
     nodes: list[Node] = [JointHost(host, context=context)]
     try:
-        for ns in nodes[0].namespaces:
+        namespaces = nodes[0].namespaces
+        for i, ns in enumerate(namespaces):
             try:
                 nodes.append(joint(node_name=joint_node, cli_args=pinned(ns, joint_node),
-                                   context=context))
+                                   context=context, **own(i, len(namespaces))))
             except ValueError as exc:
                 raise ValueError(f"{ns}/{joint_node}: {exc}") from exc
     except BaseException:
@@ -89,10 +116,10 @@ def build(host: str, joint: Callable[..., Node], joint_node: str,
 
 def main_of(host: str) -> Callable[[Optional[Sequence[str]]], int]:
     """Return the ``main(args)`` of the hosting executable ``host``."""
-    joint, joint_node = HOSTS[host]
+    joint, joint_node, own = HOSTS[host]
 
     def main(args: Optional[Sequence[str]] = None) -> int:
-        return main_for(lambda: build(host, joint, joint_node), args)
+        return main_for(lambda: build(host, joint, joint_node, own=own), args)
 
     main.__doc__ = f"Console script ``{host}`` (``ros2 run pma_epsmc {host}``)."
     return main

@@ -1,13 +1,17 @@
 """
 The ``sim`` node: the simulated rig (:class:`~pma_epsmc.sim.rig.SimRig`) on ROS topics.
 
-Real-time mode (default): a steady-clock timer steps the rig at ``1/dt`` on
-wall time (catching up missed periods, counted as late) and publishes the
-measured position on ``joint_state`` (in joint units: the muscle's
+Real-time mode (default): a sampling thread of the node's own (as the
+driver samples its DAQ) sleeps to the end of each period on the steady clock,
+with a 1 ns timer slack, then steps the rig (catching up missed periods, counted
+as late) and publishes the measured position on ``joint_state`` (in joint units: the muscle's
 contraction through the transmission ``joint.*``), stamped with the node's clock at the
 instant the rig's state belongs to (the start time plus ``k dt``, not the
 moment a late tick happens to publish it); the latest ``pressure_command`` is
-applied to the valve as it arrives.
+applied to the valve as it arrives. Sampling does not wait for the
+executor: an executor timer's callback would run ~0.2 ms after its period's
+end on this package's 2-core machine (BENCHMARKS.md, section 13), and every
+such delay is latency the controller reports from the sample's stamp.
 
 Lockstep mode (``lockstep: true``): one plant step per received command that
 answers the pending sample (same stamp); samples are stamped with the rig's
@@ -36,6 +40,8 @@ than the file's starts from that kind's defaults).  All of it is read-only.
 from __future__ import annotations
 
 import math
+import threading
+import time
 from typing import Any, Optional, Sequence
 
 from builtin_interfaces.msg import Time
@@ -53,6 +59,7 @@ from pma_epsmc.nodes.common import (
     PAIR_COMMANDS,
     SAMPLE_PUB,
     SAMPLE_SUB,
+    tighten_timer_slack,
     to_sec,
     Window,
 )
@@ -64,6 +71,8 @@ from pma_epsmc.sim.rig import PlantKind, RigParams, SimRig
 from pma_epsmc.sim.schedule import PeriodSchedule
 
 NODE_NAME = "sim"
+#: Longest ``destroy_node`` waits for the sampling thread to stop [s] (it sleeps a period).
+SAMPLER_JOIN = 5.0
 
 #: Names (in order) of the values published on ``~/true_state``.
 TRUE_FIELDS = ("x", "v", "p_valve", "p_command", "t")
@@ -75,7 +84,21 @@ PAIR_TRUE_FIELDS = ("q", "w", "p_valve_agonist", "p_valve_antagonist", "p_comman
 class SimNode(Node):
     """The simulated rig behind ``joint_state`` / ``pressure_command``."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, sampling: bool = True, phase: Optional[float] = None,
+                 **kwargs: Any) -> None:
+        """
+        Build the rig's node from its parameters; real time: start sampling.
+
+        ``phase`` (real time): where in each period the samples are taken, a
+        fraction of ``dt`` past a multiple of ``dt`` on the steady clock, so
+        that sims started apart can sample at instants set apart (``multi_sim``
+        staggers its joints); None: the periods count from the start.
+        ``sampling=False`` builds the real-time node without starting its
+        sampling thread, so that a benchmark can tick it by hand
+        (benchmarks/bench_sample_cost.py).
+        """
+        if phase is not None and not 0.0 <= phase < 1.0:  # before a node exists to destroy
+            raise ValueError(f"phase {phase}: a fraction of the period, in [0, 1)")
         super().__init__(kwargs.pop("node_name", NODE_NAME), **kwargs)
         self.params = params = Params(self)
         self.cfg: SimNodeConfig = params.declare("", SimNodeConfig(), key="node")
@@ -101,6 +124,13 @@ class SimNode(Node):
             self.dt = rig_params.dt
             described = f"rig {rig_params.name} ({path}), plant {kind}"
         self._apply_disturbance()
+        #: Held while the rig steps or publishes, takes a command, or is reported.
+        self._lock = threading.Lock()
+        #: Real time: the sampling thread (None in lockstep) and what stops it.
+        self._sampler: Optional[threading.Thread] = None
+        self._stop = threading.Event()
+        #: Why sampling stopped (reported on /diagnostics as an error), or None.
+        self.sampling_error: Optional[str] = None
         self.steady = common.steady_clock()
         self.latency_us = Window()
         self.commands = 0
@@ -139,11 +169,17 @@ class SimNode(Node):
             )
             self._publish()
         else:
-            self.schedule = PeriodSchedule(self.dt, self._now_steady())
+            t0 = self._now_steady()
+            if phase is not None:  # the last instant on the phase's grid: the first period due
+                t0 -= (t0 - phase * self.dt) % self.dt
+            self.schedule = PeriodSchedule(self.dt, t0)
             self._clock_offset_ns = self._clock_offset()
-            self.create_timer(self.dt, self._tick, clock=self.steady)
         mode = "lockstep" if self.cfg.lockstep else f"real time at {1.0 / self.dt:.0f} Hz"
         self.get_logger().info(f"{described}, {mode}")
+        if sampling and not self.cfg.lockstep:
+            self._sampler = threading.Thread(target=self._sample_loop, daemon=True,
+                                             name=f"sim-sampling:{self.get_name()}")
+            self._sampler.start()
 
     def _now_steady(self) -> float:
         return now_ns(self.steady) * 1e-9
@@ -210,6 +246,39 @@ class SimNode(Node):
         self.rig.step()
         self.steps += 1
 
+    def _sample_loop(self) -> None:
+        """Real time: sleep to each period's end, then tick; until stopped or the context ends."""
+        why_not = tighten_timer_slack()
+        if why_not:
+            self.get_logger().warning(f"{why_not}: samples may come up to ~50 us late")
+        schedule = self.schedule
+        try:
+            while not self._stop.is_set():
+                delay = schedule.next_due - self._now_steady()
+                if delay > 0.0:
+                    time.sleep(delay)
+                with self._lock:
+                    self._tick()
+        except Exception as exc:  # a dead context (shutdown) or a bug: stop sampling
+            if self.context.ok() and not self._stop.is_set():
+                self.sampling_error = f"sampling stopped: {exc!r}"
+                self.get_logger().error(self.sampling_error)
+
+    @property
+    def sampling(self) -> bool:
+        """Whether the real-time sampling thread runs (False in lockstep, and once stopped)."""
+        return self._sampler is not None and self._sampler.is_alive()
+
+    def destroy_node(self) -> None:
+        """Stop the sampling thread (it publishes through this node), then destroy the node."""
+        self._stop.set()
+        if self._sampler is not None and self._sampler is not threading.current_thread():
+            self._sampler.join(timeout=SAMPLER_JOIN)
+            if self._sampler.is_alive():
+                self.get_logger().error(
+                    f"the sampling thread did not stop within {SAMPLER_JOIN:g} s")
+        super().destroy_node()
+
     def _tick(self) -> None:
         """Real time: advance the rig to wall time and publish one fresh sample (if it moved)."""
         self._take_params()
@@ -223,23 +292,25 @@ class SimNode(Node):
     def _on_command(self, msg: FluidPressure) -> None:
         """Apply a pressure command; in lockstep, an answer to the pending sample steps the rig."""
         u = msg.fluid_pressure
-        if not math.isfinite(u):
-            self.rejected += 1
-            return
-        self.rig.command(u)
-        self._took(msg, msg.header.stamp == self._pending if self.cfg.lockstep else False)
+        with self._lock:
+            if not math.isfinite(u):
+                self.rejected += 1
+                return
+            self.rig.command(u)
+            self._took(msg, msg.header.stamp == self._pending if self.cfg.lockstep else False)
 
     def _on_pair_command(self, valve: int, msg: FluidPressure) -> None:
         """Apply one valve's command; in lockstep, both answers to the pending sample step."""
         u = msg.fluid_pressure
-        if not math.isfinite(u):
-            self.rejected += 1
-            return
-        self._pair_cmd[valve] = u
-        self._pair_stamp[valve] = msg.header.stamp
-        self.pair.command(*self._pair_cmd)
-        answered = self.cfg.lockstep and all(s == self._pending for s in self._pair_stamp)
-        self._took(msg, answered)
+        with self._lock:
+            if not math.isfinite(u):
+                self.rejected += 1
+                return
+            self._pair_cmd[valve] = u
+            self._pair_stamp[valve] = msg.header.stamp
+            self.pair.command(*self._pair_cmd)
+            answered = self.cfg.lockstep and all(s == self._pending for s in self._pair_stamp)
+            self._took(msg, answered)
 
     def _took(self, msg: FluidPressure, answered: bool) -> None:
         """Count an applied command; real time: its latency; lockstep, ``answered``: step."""
@@ -257,25 +328,29 @@ class SimNode(Node):
 
     def _resend(self) -> None:
         """Lockstep: publish the pending sample again (lost message, late subscriber)."""
-        self._publish()
+        with self._lock:
+            self._publish()
 
     def _publish_diagnostics(self) -> None:
-        late, periods = (0, 0) if self.schedule is None else (
-            self.schedule.late, self.schedule.periods)
-        values = {
-            "mode": "lockstep" if self.cfg.lockstep else "real time",
-            "sim_time_s": f"{self.rig.t:.3f}",
-            "steps": str(self.steps),
-            "commands": str(self.commands),
-            "rejected_commands": str(self.rejected),
-            "late_periods": str(late),
-            "late_fraction": f"{late / periods:.5f}" if periods else "0",
-            "command_latency_p50_us": f"{self.latency_us.percentile(50):.1f}",
-            "command_latency_p99_us": f"{self.latency_us.percentile(99):.1f}",
-        }
+        with self._lock:  # the counts of one instant; percentiles and publish outside it
+            late, periods = (0, 0) if self.schedule is None else (
+                self.schedule.late, self.schedule.periods)
+            latency_us = self.latency_us.copy()
+            values = {
+                "mode": "lockstep" if self.cfg.lockstep else "real time",
+                "sim_time_s": f"{self.rig.t:.3f}",
+                "steps": str(self.steps),
+                "commands": str(self.commands),
+                "rejected_commands": str(self.rejected),
+                "late_periods": str(late),
+                "late_fraction": f"{late / periods:.5f}" if periods else "0",
+            }
+        values["command_latency_p50_us"] = f"{latency_us.percentile(50):.1f}"
+        values["command_latency_p99_us"] = f"{latency_us.percentile(99):.1f}"
+        level, message = ((DiagnosticStatus.OK, values["mode"]) if self.sampling_error is None
+                          else (DiagnosticStatus.ERROR, self.sampling_error))
         self.pub_diag.publish(common.diagnostics(
-            self, "simulated rig", DiagnosticStatus.OK, values["mode"], self.cfg.joint_name,
-            values,
+            self, "simulated rig", level, message, self.cfg.joint_name, values,
         ))
 
 

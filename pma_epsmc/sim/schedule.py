@@ -1,7 +1,8 @@
 """
-Wall-clock stepping of a simulated rig: how many periods a timer tick owes.
+Wall-clock stepping of a simulated rig: how many periods a tick owes.
 
-The sim node steps its rig on a steady timer; a tick can come late, twice in
+The sim node steps its rig from a sampling thread that sleeps to each
+period's end (:attr:`PeriodSchedule.next_due`); a tick can come late, twice in
 one period, or after a stall.  :class:`PeriodSchedule` keeps the rig's period
 count ``k`` on ``t0 + k dt`` and says, for a tick at ``now``, how many periods
 to step (0 for a second tick in the same period), catching up at most
@@ -32,6 +33,17 @@ class PeriodSchedule:
     def state_time(self) -> float:
         """Return the steady-clock time the rig's state belongs to, ``t0 + k dt``."""
         return self.t0 + self.k * self.dt
+
+    @property
+    def next_due(self) -> float:
+        """
+        Return the steady-clock time the next period is due, ``t0 + (k + 1) dt``.
+
+        A tick exactly on it may owe nothing, by rounding (``now - t0`` has
+        the float resolution of the uptime); one a nanosecond later owes the
+        period: a thread that sleeps to it and finds nothing owed ticks again.
+        """
+        return self.t0 + (self.k + 1) * self.dt
 
     def advance(self, now: float) -> int:
         """Return how many periods to step for a tick at ``now`` (and count them)."""
