@@ -28,10 +28,12 @@ the rmw receive times), per run:
 - reaction: the first ``pressure_command/agonist`` and ``/antagonist`` pair
   answering a sample at or after the crossing whose command (the state's
   ``command``, the law's units of the pair) is inside the torque band (the
-  documented ``comply``); its delay is the arrival of the later of the two
-  commands minus the arrival of the crossing sample; and the first
-  ``/diagnostics`` of the controller counting the episode (its period 50 ms
-  bounds that one);
+  documented ``comply``; to :data:`AT_THE_LIMIT`); its delay is the arrival of
+  the later of the two commands minus the arrival of the crossing sample; and
+  the first ``/diagnostics`` of the controller counting the episode (its period
+  50 ms bounds that one);
+- beyond: how many of the push's periods published a command beyond the band,
+  and by how much at most;
 - valve range: the published commands on both topics and the sim's true valve
   pressures against the valve's 5-500 kPa;
 - after the release: the time until the angle stays within 0.5 deg of the hold,
@@ -79,6 +81,11 @@ from pma_epsmc.sim.pair import PairParams
 KNEE = require_share_file("config/knee_pair.yaml")
 HOLD = math.radians(30.0)
 PUSH, TAU_MAX = -15.0, 8.0  # N m
+#: A torque within this fraction of ``TAU_MAX`` beyond it is at the limit, not beyond:
+#: ``comply`` holds the command's torque on the band's edge, and the torque recomputed
+#: here from the recorded command, sample and ``v_hat`` lands up to ~1e-9 N m either side
+#: of it (rounding; 94-97 % of a push's periods sit there, BENCHMARKS.md section 12).
+AT_THE_LIMIT = 1e-6
 T_SETTLE, PUSH_TIME, T_AFTER = 4.0, 1.0, 3.0  # s
 BAND = math.radians(0.5)
 TOPICS = {
@@ -229,6 +236,7 @@ def figures(r: dict[str, Any], model: PmaModel, joint: Transmission) -> dict[str
     reaction: Optional[int] = None
     law_max = 0.0
     beyond = 0
+    beyond_nm = 0.0
     for stamp in sorted(samples):
         t_sample, msg = samples[stamp]
         if t_sample < t_push or stamp not in states:
@@ -241,8 +249,9 @@ def figures(r: dict[str, Any], model: PmaModel, joint: Transmission) -> dict[str
         if crossing is None and abs(tau_law) > TAU_MAX:
             crossing = stamp
         if crossing is not None and t_sample < t_release:
-            within = abs(tau_out) <= TAU_MAX * (1 + 1e-9)
+            within = abs(tau_out) <= TAU_MAX * (1 + AT_THE_LIMIT)
             beyond += not within
+            beyond_nm = max(beyond_nm, abs(tau_out) - TAU_MAX)
             if reaction is None and within and stamp in ago and stamp in ant:
                 reaction = stamp
     diag_t = None
@@ -272,6 +281,7 @@ def figures(r: dict[str, Any], model: PmaModel, joint: Transmission) -> dict[str
         "reaction_samples_later": None if reaction is None else
         sum(1 for s in samples if crossing <= s < reaction),
         "beyond_periods": beyond,
+        "beyond_max_nm": beyond_nm,
         "diagnostics_ms": None if diag_t is None or crossing is None else
         (diag_t - samples[crossing][0]) * 1e-6,
         "command_kpa": (min(commands) / 1e3, max(commands) / 1e3),
@@ -296,7 +306,8 @@ def report(k: int, f: dict[str, Any]) -> str:
         f"run {k}: law over the limit {ms(f['push_to_crossing_ms'])} after the push "
         f"(law asked up to {f['law_max_nm']:.1f} N m); reaction {ms(f['reaction_ms'])} after "
         f"that sample arrived ({f['reaction_samples_later']} samples later; bound 20 ms), "
-        f"published beyond the limit {f['beyond_periods']} periods; /diagnostics "
+        f"published beyond the limit {f['beyond_periods']} periods (by up to "
+        f"{f['beyond_max_nm']:.3g} N m); /diagnostics "
         f"{ms(f['diagnostics_ms'])}\n"
         f"  command {f['command_kpa'][0]:.1f}-{f['command_kpa'][1]:.1f} kPa, valve "
         f"{f['valve_kpa'][0]:.1f}-{f['valve_kpa'][1]:.1f} kPa (range {lo:g}-{hi:g})\n"
