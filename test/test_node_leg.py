@@ -218,9 +218,5 @@ def test_the_hosted_sims_sample_at_instants_spread_over_the_period():
 
 @pytest.mark.parametrize("phase", [-0.1, 1.0, float("nan")])
 def test_a_sampling_phase_outside_the_period_is_refused(phase):
-    graph = Graph(DOMAIN)
-    try:
-        with pytest.raises(ValueError, match="phase"):
-            SimNode(phase=phase, context=graph.ctx)
-    finally:
-        graph.close()
+    with pytest.raises(ValueError, match="phase"):
+        SimNode(phase=phase)  # refused before any node (or context) is needed

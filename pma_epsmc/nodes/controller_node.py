@@ -714,7 +714,7 @@ class ControllerNode(Node):
             self._time_vent(due - self._watch_after, now - due)
             self.get_logger().warning(
                 f"no sample for sensor_timeout ({self.safety.sensor_timeout * 1e3:g} ms): "
-                f"vented; the law restarts on the next sample"
+                f"vented; the law restarts on the next sample stamped after this"
             )
 
     def _time_vent(self, silent_since: float, tick_late: float) -> None:

@@ -6,7 +6,7 @@ driver samples its DAQ) sleeps to the end of each period on the steady clock,
 with a 1 ns timer slack, then steps the rig (catching up missed periods, counted
 as late) and publishes the measured position on ``joint_state`` (in joint units: the muscle's
 contraction through the transmission ``joint.*``), stamped with the node's clock at the
-instant the rig's state belongs to (the start time plus ``k dt``, not the
+instant the rig's state belongs to (its ``t0`` plus ``k dt``, not the
 moment a late tick happens to publish it); the latest ``pressure_command`` is
 applied to the valve as it arrives. Sampling does not wait for the
 executor: an executor timer's callback would run ~0.2 ms after its period's
@@ -266,7 +266,7 @@ class SimNode(Node):
 
     @property
     def sampling(self) -> bool:
-        """Whether the real-time sampling thread runs (False in lockstep, and once stopped)."""
+        """Whether the sampling thread runs (never in lockstep or with ``sampling=False``)."""
         return self._sampler is not None and self._sampler.is_alive()
 
     def destroy_node(self) -> None:

@@ -40,8 +40,8 @@ class PeriodSchedule:
         Return the steady-clock time the next period is due, ``t0 + (k + 1) dt``.
 
         A tick exactly on it may owe nothing, by rounding (``now - t0`` has
-        the float resolution of the uptime); one a nanosecond later owes the
-        period: a thread that sleeps to it and finds nothing owed ticks again.
+        the float resolution of the uptime); one a resolvable instant later owes
+        the period: a thread that sleeps to it and finds nothing owed ticks again.
         """
         return self.t0 + (self.k + 1) * self.dt
 
