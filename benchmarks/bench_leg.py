@@ -8,7 +8,7 @@ streams each joint its reference (the paper's sinusoid through the joint's
 pulley, in rad) at ``--rate`` Hz on ``/<joint>/reference``, as a stack's
 trajectory controller would.  Once the loop has closed it waits the demo's
 :data:`~pma_epsmc.nodes.demo.SETTLE` (a participant joining the domain can stall
-a publisher 333 ms some seconds later: Fast DDS's shared-memory health check),
+the loop's publishes ~315-335 ms some seconds later; BENCHMARKS.md section 15),
 then measures for ``--duration`` seconds and prints, per joint:
 
 - the sim's late periods (a period whose step ran more than one period late),

@@ -23,8 +23,8 @@ possible.  :func:`run_loop` can record fewer topics (the benchmark does).
 
 All three nodes start together, and the recording starts again
 :data:`SETTLE` s after the loop has closed: a participant joining the domain can
-stall a publisher of the others for ~333 ms up to ~3 s after it joined (Fast
-DDS's shared-memory port health check, BENCHMARKS.md section 15), which vents
+stall the others' publishes for ~315-335 ms up to ~3 s after it joined (inside
+Fast DDS, with either transport; BENCHMARKS.md section 15), which vents
 the loop; the reference starting after the loop had closed used to do that
 inside the measured window.
 """
