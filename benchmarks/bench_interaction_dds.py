@@ -55,7 +55,7 @@ from pathlib import Path
 import platform
 import threading
 import time
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 from builtin_interfaces.msg import Duration
 import numpy as np
@@ -150,16 +150,6 @@ class Operator:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def wait(cond: Callable[[], bool], nodes: Nodes, timeout: float, what: str) -> None:
-    """Wait for ``cond`` while the nodes run; RuntimeError after ``timeout`` [s]."""
-    deadline = time.monotonic() + timeout
-    while not cond():
-        nodes.check(what)
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"timed out: {what} (logs in {nodes.log_dir})")
-        time.sleep(0.05)
-
-
 def oscillation_trips(rec: Recorder) -> int:
     """Return the controller's oscillation-supervisor trips in its last ``/diagnostics``."""
     values = diagnostics_values(rec.messages("/diagnostics"), "/controller:")
@@ -191,14 +181,14 @@ def run(domain: int, logs: Path, lockstep: bool = False) -> dict[str, Any]:
         # soon as it runs; a controller that starts late meets it swinging.
         # and the hold before the first sample: without a reference the law holds where
         # the knee is, and the knee, its muscles vented, falls while the pair charges
-        wait(lambda: operator.trajectory.get_subscription_count() > 0, nodes, 30.0,
-             "the controller up")
+        nodes.wait_for(lambda: operator.trajectory.get_subscription_count() > 0, 30.0,
+                       "the controller up")
         operator.hold()
-        wait(lambda: diagnostics_values(rec.messages("/diagnostics"), "/controller:").get(
-            "reference") == "trajectory", nodes, 30.0, "the hold taken")
+        nodes.wait_for(lambda: diagnostics_values(rec.messages("/diagnostics"), "/controller:")
+                       .get("reference") == "trajectory", 30.0, "the hold taken")
         nodes.start("sim", knee + (["-p", "lockstep:=true"] if lockstep else []))
-        wait(lambda: rec.count("/pressure_command/agonist") > 100, nodes, 30.0,
-             "the loop closed")
+        nodes.wait_for(lambda: rec.count("/pressure_command/agonist") > 100, 30.0,
+                       "the loop closed")
         time.sleep(T_SETTLE)
         if oscillation_trips(rec):
             raise RuntimeError("the oscillation supervisor stopped the law before the push: "

@@ -198,26 +198,18 @@ def run(domain: int, joints: Sequence[str], duration: float, rate: float, logs: 
         for host in HOSTS:
             nodes.start(host, args)
         client = ReferenceClient(domain, joint_references(leg, joints), rate)
-        deadline = time.monotonic() + STARTUP_S
-        while not all(any(v["mode"] == "running" and int(v["samples"]) > 0
-                          for _, v in statuses(rec, f"/{j}/controller")) for j in joints):
-            nodes.check("while waiting for every joint's controller to run")
-            if time.monotonic() > deadline:
-                raise LoopError(f"the controllers did not run within {STARTUP_S:g} s")
-            time.sleep(0.1)
-        settled = time.monotonic() + SETTLE  # past a join's stall, as the demo waits
-        while time.monotonic() < settled:
-            time.sleep(0.1)
-            nodes.check("while the loop settles")
+        nodes.wait_for(lambda: all(any(v["mode"] == "running" and int(v["samples"]) > 0
+                                       for _, v in statuses(rec, f"/{j}/controller"))
+                                   for j in joints),
+                       STARTUP_S, "every joint's controller running")
+        nodes.sleep(SETTLE, "the loop to settle")  # past a join's stall, as the demo waits
         t0_ns = time.time_ns()
         pids = {c.name: c.proc.pid for c in nodes.children}
         pids["bench (client, recorder)"] = os.getpid()
         cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
         wait0 = {k: runqueue_wait_seconds(p) for k, p in pids.items()}
         wall0 = time.monotonic()
-        while time.monotonic() < wall0 + duration:
-            time.sleep(0.1)
-            nodes.check("during the run")
+        nodes.sleep(duration, "the end of the run")
         wall = time.monotonic() - wall0
         cpu = {k: (cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()}
         wait = {k: (runqueue_wait_seconds(p) - wait0[k]) / wall for k, p in pids.items()}

@@ -159,6 +159,20 @@ class Nodes:
                 raise LoopError(f"node {c.name} exited with code {code} {when}; "
                                 f"the end of {c.log}:\n{_tail(c.log)}")
 
+    def wait_for(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        """Wait until ``cond()`` while the nodes run; :class:`LoopError` after ``timeout`` [s]."""
+        deadline = time.monotonic() + timeout
+        while not cond():
+            self.check(f"while waiting for {what}")
+            if time.monotonic() > deadline:
+                raise LoopError(f"no {what} within {timeout:g} s (see the logs in {self.log_dir})")
+            time.sleep(0.05)
+
+    def sleep(self, seconds: float, what: str) -> None:
+        """Let ``seconds`` pass while the nodes run (:class:`LoopError` if one exits)."""
+        end = time.monotonic() + seconds
+        self.wait_for(lambda: time.monotonic() >= end, seconds + 1.0, what)
+
     def stop(self, timeout: float) -> list[str]:
         """SIGINT every node, then SIGTERM, then SIGKILL, ``timeout`` apart; notes on those."""
         notes = []
@@ -179,15 +193,6 @@ class Nodes:
                 except subprocess.TimeoutExpired:
                     pass
         return notes
-
-
-def _wait_for(cond: Callable[[], bool], nodes: Nodes, timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        nodes.check(f"while waiting for {what}")
-        if time.monotonic() > deadline:
-            raise LoopError(f"no {what} within {timeout:g} s (see the logs in {nodes.log_dir})")
-        time.sleep(0.05)
 
 
 def _progress_line(rec: Recorder, t: float) -> str:
@@ -242,9 +247,9 @@ def run_loop(
         say(f"started {', '.join(NODES)} (ROS_DOMAIN_ID={domain_id}); waiting for the loop")
         loop_topics = [t for t in topics if t in LOOP_TOPICS
                        and t not in ("/reference", "/diagnostics")]
-        _wait_for(lambda: all(rec.count(t) for t in loop_topics), nodes, startup_timeout,
-                  "pressure_command answering joint_state (all of " + ", ".join(loop_topics)
-                  + " recorded)")
+        nodes.wait_for(lambda: all(rec.count(t) for t in loop_topics), startup_timeout,
+                       "pressure_command answering joint_state (all of " + ", ".join(loop_topics)
+                       + " recorded)")
         started: list[int] = []
         seen = [0]
 
@@ -258,17 +263,15 @@ def run_loop(
             started.extend([t] if t is not None else [])
             return bool(started)
 
-        _wait_for(following, nodes, startup_timeout, "the controller following the reference")
+        nodes.wait_for(following, startup_timeout, "the controller following the reference")
         if settle > 0.0:
             say(f"loop closed; {settle:g} s for discovery to settle")
-            end = time.monotonic() + settle
-            _wait_for(lambda: time.monotonic() >= end, nodes, settle + 1.0,
-                      "discovery to settle")
+            nodes.sleep(settle, "discovery to settle")
             rec.restart()
             started.clear()
             seen[0] = 0
-            _wait_for(following, nodes, startup_timeout,
-                      "the controller following the reference after the settle")
+            nodes.wait_for(following, startup_timeout,
+                           "the controller following the reference after the settle")
         t_ref0 = started[0] * 1e-9
         say(f"loop closed, controller following the reference; tracking for {duration:g} s")
         pids = {c.name: c.proc.pid for c in nodes.children}
