@@ -201,7 +201,7 @@ def run(domain: int, joints: Sequence[str], duration: float, rate: float, logs: 
         nodes.wait_for(lambda: all(any(v["mode"] == "running" and int(v["samples"]) > 0
                                        for _, v in statuses(rec, f"/{j}/controller"))
                                    for j in joints),
-                       STARTUP_S, "every joint's controller running")
+                       STARTUP_S, "controller running for every joint")
         nodes.sleep(SETTLE, "the loop to settle")  # past a join's stall, as the demo waits
         t0_ns = time.time_ns()
         pids = {c.name: c.proc.pid for c in nodes.children}
@@ -209,7 +209,7 @@ def run(domain: int, joints: Sequence[str], duration: float, rate: float, logs: 
         cpu0 = {k: cpu_seconds(p) for k, p in pids.items()}
         wait0 = {k: runqueue_wait_seconds(p) for k, p in pids.items()}
         wall0 = time.monotonic()
-        nodes.sleep(duration, "the end of the run")
+        nodes.sleep(duration, "the run to end")
         wall = time.monotonic() - wall0
         cpu = {k: (cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()}
         wait = {k: (runqueue_wait_seconds(p) - wait0[k]) / wall for k, p in pids.items()}
